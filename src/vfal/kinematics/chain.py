@@ -1,0 +1,233 @@
+"""Forward kinematics, geometric Jacobian and damped-least-squares IK of a revolute chain.
+
+Pure NumPy, so that the simulator, the fake FANUC controller and the real-robot client all use
+the same kinematics of the CRX-10iA/L (``vfal/data/crx10ia_l.yaml``, FANUC's own description).
+The MuJoCo model is written from the same numbers; ``tests/sim/test_arm_model.py`` checks that
+MuJoCo's forward kinematics and Jacobian agree with these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any, NamedTuple
+
+import numpy as np
+import yaml
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from vfal.spatial import Pose, pose_error
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One revolute joint.
+
+    Attributes:
+        name: Joint name (J1..J6).
+        origin_m: (3,) joint origin in the parent link frame [m] (rpy = 0 for the CRX).
+        axis: (3,) unit rotation axis in the child link frame.
+        lower_rad, upper_rad: Position limits [rad].
+        velocity_rad_s: Velocity limit [rad/s].
+        effort_nm: Torque limit [N m].
+    """
+
+    name: str
+    origin_m: FloatArray
+    axis: FloatArray
+    lower_rad: float
+    upper_rad: float
+    velocity_rad_s: float
+    effort_nm: float
+
+
+@dataclass(frozen=True)
+class LinkInertia:
+    """Mass [kg], centre of mass (3,) in the link frame [m], inertia about the COM
+    [ixx, iyy, izz, ixy, ixz, iyz] [kg m^2]."""
+
+    name: str
+    mass_kg: float
+    com_m: FloatArray
+    inertia_kgm2: FloatArray
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """The arm's description as read from its YAML file."""
+
+    joints: tuple[JointSpec, ...]
+    links: tuple[LinkInertia, ...]  # base_link first, then one per joint's child
+    flange_offset_m: FloatArray  # flange origin in the last link frame
+    T_flange_toolplate: Pose  # FANUC's tool frame at the flange: +z out of the flange
+    acceleration_rad_s2: FloatArray  # (6,) Stream Motion limits
+    jerk_rad_s3: FloatArray  # (6,)
+    tcp_speed_cap_m_s: float
+    cycle_s: float
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+    @property
+    def lower_rad(self) -> FloatArray:
+        return np.array([j.lower_rad for j in self.joints])
+
+    @property
+    def upper_rad(self) -> FloatArray:
+        return np.array([j.upper_rad for j in self.joints])
+
+    @property
+    def velocity_rad_s(self) -> FloatArray:
+        return np.array([j.velocity_rad_s for j in self.joints])
+
+
+def load_crx10ia_l() -> ArmSpec:
+    """Reads the CRX-10iA/L description shipped with the package."""
+    text = resources.files("vfal.data").joinpath("crx10ia_l.yaml").read_text()
+    return arm_spec_from_dict(yaml.safe_load(text))
+
+
+def arm_spec_from_dict(d: dict[str, Any]) -> ArmSpec:
+    deg = np.pi / 180.0
+    joints = tuple(
+        JointSpec(
+            name=j["name"],
+            origin_m=np.array(j["xyz"], float),
+            axis=np.array(j["axis"], float) / np.linalg.norm(j["axis"]),
+            lower_rad=j["lower_deg"] * deg,
+            upper_rad=j["upper_deg"] * deg,
+            velocity_rad_s=j["velocity_deg_s"] * deg,
+            effort_nm=float(j["effort_nm"]),
+        )
+        for j in d["joints"]
+    )
+    names = ["base_link"] + [j["child"] for j in d["joints"]]
+    links = tuple(
+        LinkInertia(
+            name=n,
+            mass_kg=float(d["links"][n]["mass"]),
+            com_m=np.array(d["links"][n]["com"], float),
+            inertia_kgm2=np.array(d["links"][n]["inertia"], float),
+        )
+        for n in names
+    )
+    lim = d["stream_motion_limits"]
+    # FANUC's tool frame at the flange is rpy = (180, -90, 0) deg from the URDF 'flange' frame
+    # (crx10ia_l.yaml); URDF rpy is extrinsic x-y-z.
+    R_tool = Rotation.from_euler("xyz", [180.0, -90.0, 0.0], degrees=True).as_matrix()
+    return ArmSpec(
+        joints=joints,
+        links=links,
+        flange_offset_m=np.array(d["flange"]["xyz"], float),
+        T_flange_toolplate=Pose(np.zeros(3), R_tool),
+        acceleration_rad_s2=np.array(lim["acceleration_deg_s2"], float) * deg,
+        jerk_rad_s3=np.array(lim["jerk_deg_s3"], float) * deg,
+        tcp_speed_cap_m_s=float(lim["collaborative_tcp_speed_cap_mm_s"]) / 1000.0,
+        cycle_s=float(lim["cycle_s"]),
+    )
+
+
+def _axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
+            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
+            [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
+        ]
+    )
+
+
+class Chain:
+    """Kinematics of an :class:`ArmSpec` with a fixed tool ``T_flange_tool``.
+
+    Args:
+        spec: The arm.
+        T_flange_tool: Tool centre point relative to the URDF flange frame.
+        T_world_base: Where the robot base sits in the world (identity: world = base).
+    """
+
+    def __init__(self, spec: ArmSpec, T_flange_tool: Pose, T_world_base: Pose | None = None):
+        self.spec = spec
+        self.T_flange_tool = T_flange_tool
+        self.T_world_base = T_world_base if T_world_base is not None else Pose.identity()
+
+    def _check_q(self, q: ArrayLike) -> FloatArray:
+        a = np.asarray(q, dtype=np.float64).reshape(-1)
+        if a.shape != (self.spec.n,):
+            raise ValueError(f"q: expected shape ({self.spec.n},), got {np.shape(q)}")
+        return a
+
+    def joint_frames(self, q: ArrayLike) -> tuple[list[FloatArray], list[FloatArray], Pose]:
+        """World-frame joint origins (3,), joint axes (3,) and the tool pose."""
+        qv = self._check_q(q)
+        R = self.T_world_base.rotation.copy()
+        p = self.T_world_base.position_m.copy()
+        origins, axes = [], []
+        for j, qi in zip(self.spec.joints, qv, strict=True):
+            p = p + R @ j.origin_m
+            R = R @ _axis_angle_matrix(j.axis, qi)
+            origins.append(p)
+            axes.append(R @ j.axis)
+        T_world_flange = Pose(p + R @ self.spec.flange_offset_m, R)
+        return origins, axes, T_world_flange @ self.T_flange_tool
+
+    def fk(self, q: ArrayLike) -> Pose:
+        """Tool pose in the world frame."""
+        return self.joint_frames(q)[2]
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        """Geometric Jacobian (6, n) of the tool point: rows [v (3); w (3)] in the world frame."""
+        origins, axes, T = self.joint_frames(q)
+        J = np.zeros((6, self.spec.n))
+        for i, (o, a) in enumerate(zip(origins, axes, strict=True)):
+            J[:3, i] = np.cross(a, T.position_m - o)
+            J[3:, i] = a
+        return J
+
+
+class IKResult(NamedTuple):
+    q: FloatArray
+    converged: bool
+    position_error_m: float
+    rotation_error_rad: float
+    iterations: int
+
+
+def solve_ik(
+    chain: Chain,
+    T_world_tool: Pose,
+    q_seed: ArrayLike,
+    *,
+    damping: float = 1e-3,
+    tol_position_m: float = 1e-7,
+    tol_rotation_rad: float = 1e-6,
+    max_iterations: int = 100,
+    max_step_rad: float = 0.2,
+) -> IKResult:
+    """Damped least squares: dq = J^T (J J^T + damping^2 I)^-1 e, clipped to the joint limits.
+
+    Args:
+        damping: Levenberg damping [m or rad]; keeps steps bounded near singularities.
+        max_step_rad: Largest joint change per iteration [rad].
+    """
+    q = chain._check_q(q_seed).copy()
+    lo, hi = chain.spec.lower_rad, chain.spec.upper_rad
+    e = np.zeros(6)
+    for it in range(1, max_iterations + 1):
+        e = pose_error(T_world_tool, chain.fk(q))
+        if np.linalg.norm(e[:3]) < tol_position_m and np.linalg.norm(e[3:]) < tol_rotation_rad:
+            return IKResult(q, True, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), it)
+        J = chain.jacobian(q)
+        dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
+        scale = max(1.0, float(np.max(np.abs(dq))) / max_step_rad)
+        q = np.clip(q + dq / scale, lo, hi)
+    e = pose_error(T_world_tool, chain.fk(q))
+    ok = bool(np.linalg.norm(e[:3]) < tol_position_m * 10 and np.linalg.norm(e[3:]) < tol_rotation_rad * 10)
+    return IKResult(q, ok, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), max_iterations)

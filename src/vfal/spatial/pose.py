@@ -1,0 +1,116 @@
+"""Rigid transforms. ``T_a_b`` maps coordinates in frame ``b`` to frame ``a``.
+
+Units: metres and radians everywhere in the project's core; FANUC's mm/deg appear only at the
+driver boundary. Rotations are held as 3x3 matrices (cheap to compose in the 125 Hz loop);
+conversions go through :class:`scipy.spatial.transform.Rotation`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+FloatArray = NDArray[np.float64]
+
+
+def _as_vec(x: ArrayLike, n: int, name: str) -> FloatArray:
+    a = np.asarray(x, dtype=np.float64).reshape(-1)
+    if a.shape != (n,):
+        raise ValueError(f"{name}: expected shape ({n},), got {np.shape(x)}")
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """A rigid transform ``T_a_b``.
+
+    Attributes:
+        position_m: Origin of frame b expressed in frame a, (3,) [m].
+        rotation: Rotation matrix R_a_b, (3, 3); columns are b's axes in a.
+    """
+
+    position_m: FloatArray
+    rotation: FloatArray
+
+    def __post_init__(self) -> None:
+        p = _as_vec(self.position_m, 3, "position_m")
+        r = np.asarray(self.rotation, dtype=np.float64)
+        if r.shape != (3, 3):
+            raise ValueError(f"rotation: expected shape (3, 3), got {r.shape}")
+        object.__setattr__(self, "position_m", p)
+        object.__setattr__(self, "rotation", r)
+
+    @staticmethod
+    def identity() -> Pose:
+        return Pose(np.zeros(3), np.eye(3))
+
+    @staticmethod
+    def from_position_quat_wxyz(position_m: ArrayLike, quat_wxyz: ArrayLike) -> Pose:
+        q = _as_vec(quat_wxyz, 4, "quat_wxyz")
+        return Pose(np.asarray(position_m, float), Rotation.from_quat(q, scalar_first=True).as_matrix())
+
+    @staticmethod
+    def from_position_rotvec(position_m: ArrayLike, rotvec_rad: ArrayLike) -> Pose:
+        rv = _as_vec(rotvec_rad, 3, "rotvec_rad")
+        return Pose(np.asarray(position_m, float), Rotation.from_rotvec(rv).as_matrix())
+
+    @staticmethod
+    def from_matrix(T: ArrayLike) -> Pose:
+        m = np.asarray(T, dtype=np.float64)
+        if m.shape != (4, 4):
+            raise ValueError(f"T: expected shape (4, 4), got {m.shape}")
+        return Pose(m[:3, 3].copy(), m[:3, :3].copy())
+
+    def as_matrix(self) -> FloatArray:
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.position_m
+        return T
+
+    def quat_wxyz(self) -> FloatArray:
+        q: FloatArray = Rotation.from_matrix(self.rotation).as_quat(scalar_first=True)
+        return q if q[0] >= 0 else -q
+
+    def rotvec_rad(self) -> FloatArray:
+        r: FloatArray = Rotation.from_matrix(self.rotation).as_rotvec()
+        return r
+
+    def __matmul__(self, other: Pose) -> Pose:
+        return Pose(self.rotation @ other.position_m + self.position_m, self.rotation @ other.rotation)
+
+    def inverse(self) -> Pose:
+        rt = self.rotation.T
+        return Pose(-rt @ self.position_m, rt)
+
+    def apply(self, points: ArrayLike) -> FloatArray:
+        """Maps points (..., 3) from frame b to frame a."""
+        p = np.asarray(points, dtype=np.float64)
+        out: FloatArray = p @ self.rotation.T + self.position_m
+        return out
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.position_m)) and np.all(np.isfinite(self.rotation)))
+
+
+def pose_error(T_a_target: Pose, T_a_current: Pose) -> FloatArray:
+    """6-vector [dp (3) m, dtheta (3) rad] taking ``current`` to ``target``, both in frame a.
+
+    The rotational part is the rotation vector of R_target R_current^T (a spatial, world-frame
+    error), so that ``current`` rotated by it about its own origin becomes ``target``.
+    """
+    dp = T_a_target.position_m - T_a_current.position_m
+    dR = T_a_target.rotation @ T_a_current.rotation.T
+    return np.concatenate([dp, Rotation.from_matrix(dR).as_rotvec()])
+
+
+def integrate_twist(T_a_b: Pose, twist_a: ArrayLike, dt_s: float) -> Pose:
+    """Moves ``T_a_b`` by a world-frame twist [v (3) m/s, w (3) rad/s] held for ``dt_s``.
+
+    The rotation is applied about the origin of b (so the position moves by v dt only).
+    """
+    tw = _as_vec(twist_a, 6, "twist_a")
+    dR = Rotation.from_rotvec(tw[3:] * dt_s).as_matrix()
+    return Pose(T_a_b.position_m + tw[:3] * dt_s, dR @ T_a_b.rotation)

@@ -1,0 +1,84 @@
+"""The project's one wrench convention, stated here and nowhere else.
+
+``wrench_tool = [Fx, Fy, Fz, Tx, Ty, Tz]`` in [N, N, N, N m, N m, N m] is the wrench exerted
+**by the environment on the tool** (the reaction the wrist sensor feels, after payload gravity
+compensation and zeroing), **expressed in the tool frame** with the torque taken **about the tool
+centre point** (the tip of the held nut). The tool frame's +z axis is the insertion direction:
+it points out of the flange, down into the hole.
+
+Consequences, each tested in ``tests/spatial/test_wrench_convention.py`` and in the simulator's
+sensor tests:
+
+* pushing the nut into the hole's floor or a fin gives ``Fz < 0`` (the paper's convention:
+  "the contact force during insertion is typically opposite to the motion and therefore
+  negative", and its ``F_max`` is negative);
+* a wall touching the nut on the tool's +x side pushes back, ``Fx < 0``;
+* a model with the admittance-like prior therefore has ``dF/du = -k I`` with ``k > 0``
+  (see ``vfal.control``), so that stepping away from a wall relieves the force.
+
+This is the paper's own sign for the insertion axis; the paper's prior ``G_u = +I`` is not
+consistent with it (method notes, "Sign conventions"), and the controller states its choice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+WRENCH_CONVENTION = (
+    "wrench_tool = [Fx, Fy, Fz, Tx, Ty, Tz] [N, N m]: exerted by the environment on the tool, "
+    "in the tool frame (+z = insertion direction), torque about the tool centre point"
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Wrench:
+    """One time-stamped wrench sample in the project's convention.
+
+    Attributes:
+        time_s: Sample time on the runtime's clock [s].
+        wrench_tool: (6,) [Fx, Fy, Fz, Tx, Ty, Tz] in [N, N m], see the module docstring.
+    """
+
+    time_s: float
+    wrench_tool: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.wrench_tool, dtype=np.float64).reshape(-1)
+        if w.shape != (6,):
+            raise ValueError(f"wrench_tool: expected shape (6,), got {np.shape(self.wrench_tool)}")
+        object.__setattr__(self, "wrench_tool", w)
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.wrench_tool))) and bool(np.isfinite(self.time_s))
+
+
+def average_wrench(samples: Sequence[Wrench]) -> Wrench | None:
+    """Mean of the finite samples, stamped at their mean time; None if none is finite.
+
+    This is the paper's averaging of the 250 Hz sensor to the 125 Hz control rate: each control
+    cycle averages the samples that arrived since the previous cycle (two, nominally). A
+    non-finite sample is dropped here rather than allowed to poison the average.
+    """
+    good = [s for s in samples if s.is_finite()]
+    if not good:
+        return None
+    w = np.mean([s.wrench_tool for s in good], axis=0)
+    t = float(np.mean([s.time_s for s in good]))
+    return Wrench(t, w)
+
+
+def shift_wrench_reference(wrench: ArrayLike, r_new_to_old_m: ArrayLike) -> NDArray[np.float64]:
+    """Moves the torque reference point of a wrench, both points in the wrench's frame.
+
+    ``r_new_to_old_m`` is the vector from the new reference point to the old one. Torque about
+    the new point: tau_new = tau_old + r x F.
+    """
+    w = np.asarray(wrench, dtype=np.float64)
+    r = np.asarray(r_new_to_old_m, dtype=np.float64)
+    out = w.copy()
+    out[3:] = w[3:] + np.cross(r, w[:3])
+    return out
