@@ -1,0 +1,1 @@
+"""FANUC Stream Motion (option J519): packets, unit conversion and a 125 Hz client."""
