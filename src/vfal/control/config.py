@@ -1,0 +1,273 @@
+"""Frozen, validated configuration of the VFAL controller family.
+
+Every threshold, gain and rate of ``vfal.control`` lives here, with its unit in the field name
+and a comment on where the default comes from ("paper" = shared/paper, Method/Experiment
+sections; "notes" = shared/reference/method_notes.md; "sim" = the numbers the simulated cell is
+built with; "chosen" = the paper is silent, see docs/control.md). A bad value raises
+``pydantic.ValidationError`` at construction, naming the field, the value and the allowed range.
+
+Sign convention (``vfal.spatial.wrench``): wrenches are the reaction of the environment on the
+tool, in the tool frame, +z = insertion direction, so pushing in reads ``Fz < 0`` and the force
+thresholds ``f_max_n`` and ``f_hat_max_n`` are negative.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+
+class LMLConfig(_Frozen):
+    """The online-learned linear contact model (:mod:`vfal.control.lml`).
+
+    The LML state is scaled (see :mod:`vfal.control.lml`): positions in mm, rotations in deg,
+    forces in N, torques in N m. ``Sigma`` is the covariance of G's columns in units of the
+    (normalised, =1) measurement noise, so it is dimensionless per N^2 of wrench noise.
+    """
+
+    prior_stiffness_n_per_mm: float = Field(1.0, gt=0.0, le=1e4)
+    """k0 of the prior G_u = -k0 I for the force rows [N/mm] (notes: 1 N/mm plausible)."""
+    prior_rot_stiffness_nm_per_deg: float = Field(0.01, gt=0.0, le=1e3)
+    """Prior G_u for the torque rows [N m/deg] (chosen: ~0.6 N m/rad, a compliant nut)."""
+    sigma0_pose: float = Field(1e-4, ge=0.0, le=1e6)
+    """Initial variance of the pose columns [1/mm^2 | 1/deg^2] (chosen: small, prior G_p = 0)."""
+    sigma0_force: float = Field(1e-4, ge=0.0, le=1e6)
+    """Initial variance of the force columns [1/N^2] (chosen: keeps G_F = I long)."""
+    sigma0_control: float = Field(1.0, ge=0.0, le=1e6)
+    """Initial variance of the control columns [1/mm^2 | 1/deg^2] (chosen: stiffness learnt)."""
+    sigma0_bias: float = Field(1e-2, ge=0.0, le=1e6)
+    """Initial variance of the bias column [-] (chosen)."""
+    q_fraction_per_cycle: float = Field(1e-3, ge=0.0, le=1.0)
+    """Q = q_fraction_per_cycle * Sigma0: forgetting, prior uncertainty regained in ~1/q cycles
+    (chosen: 1000 cycles = 8 s at 125 Hz, a few insertions' worth)."""
+
+
+class TargetFilterConfig(_Frozen):
+    """The latency-compensating constant-velocity target filter (:mod:`.target_filter`)."""
+
+    position_noise_std_m: float = Field(1.5e-3, gt=0.0, le=1.0)
+    """Std of a vision position estimate [m] (chosen: FoundationPose-class estimator, ~1-2 mm)."""
+    rotation_noise_std_rad: float = Field(0.02, gt=0.0, le=3.2)
+    """Std of a vision rotation estimate [rad] (chosen: ~1 deg)."""
+    accel_psd_m2_s3: float = Field(2e-3, gt=0.0, le=1e3)
+    """White-acceleration spectral density of the position model [m^2/s^3] (chosen: allows
+    ~0.05 m/s^2 manoeuvres of the sliders without lagging)."""
+    ang_accel_psd_rad2_s3: float = Field(1e-2, gt=0.0, le=1e3)
+    """White angular-acceleration spectral density [rad^2/s^3] (chosen)."""
+    initial_speed_std_m_s: float = Field(0.1, gt=0.0, le=10.0)
+    """Prior std of the target's speed at the first estimate [m/s] (chosen: sliders < 0.1 m/s)."""
+    initial_ang_speed_std_rad_s: float = Field(0.2, gt=0.0, le=100.0)
+    """Prior std of the target's angular speed [rad/s] (chosen)."""
+    gate_chi2: float = Field(16.27, gt=0.0)
+    """Innovation gate per 3-D block (position, rotation): chi^2(3 dof) at 99.9 %."""
+    max_consecutive_rejections: int = Field(4, ge=1, le=1000)
+    """After this many gated-out estimates in a row the filter re-initialises on the newest
+    (chosen: 0.2 s at 20 Hz; the target really jumped)."""
+    stale_age_s: float = Field(0.5, gt=0.0, le=60.0)
+    """An estimate older than this on arrival (now - capture) is dropped [s] (chosen: 5x the
+    worst latency, 100 ms in the sim)."""
+    history_window_s: float = Field(1.0, gt=0.0, le=60.0)
+    """Estimates are kept this long for re-filtering out-of-order arrivals [s] (chosen)."""
+    lost_timeout_s: float = Field(0.4, gt=0.0, le=60.0)
+    """Tracking is lost when the newest accepted estimate is older than this [s] (chosen: 8
+    missed frames at 20 Hz)."""
+    compensate_latency: bool = True
+    """Fold each estimate in at its capture time (paper). False folds it in at its arrival time
+    (the uncompensated variant, error ~ v * latency)."""
+    nis_ema_alpha: float = Field(0.1, gt=0.0, le=1.0)
+    """Smoothing of the normalised innovation squared, per accepted estimate (chosen: ~10)."""
+
+
+class TrackerConfig(_Frozen):
+    """The cross-coupled PD approach tracker (paper, "The approaching stage")."""
+
+    k_vp_s: float = Field(0.016, ge=0.0, le=1.0)
+    """K_vp: velocity lead added to the pose target [s] (chosen: two 8 ms cycles of the robot's
+    interpolation delay)."""
+    k_pp: float = Field(0.2, ge=0.0, le=5.0)
+    """K_pp: pose-error overshoot gain [-] (chosen)."""
+    k_pv_per_s: float = Field(2.0, ge=0.0, le=100.0)
+    """K_pv: pose error to terminal velocity [1/s] (chosen: 0.5 s error time constant)."""
+    max_speed_m_s: float = Field(0.25, gt=0.0, le=2.0)
+    """Rate limit of the commanded tool position during approach and lift [m/s] (chosen: the
+    CRX's collaborative speed is 1 m/s; a quarter of it near a moving part)."""
+    max_ang_speed_rad_s: float = Field(0.5, gt=0.0, le=10.0)
+    """Rate limit of the commanded tool rotation [rad/s] (chosen)."""
+    standoff_m: float = Field(0.02, gt=0.0, le=0.5)
+    """Height of the pre-insertion pose above the hole entry, along -z of the hole [m] (chosen)."""
+    align_tolerance_m: float = Field(3e-3, gt=0.0, le=0.1)
+    """Position error to the pre-insertion pose below which descent starts [m] (chosen)."""
+    align_dwell_s: float = Field(0.1, ge=0.0, le=10.0)
+    """How long the error must stay below tolerance before descending [s] (chosen)."""
+    descend_speed_m_s: float = Field(0.01, gt=0.0, le=0.5)
+    """Speed of the descent from the pre-insertion pose to contact [m/s] (chosen: 10 mm/s)."""
+    max_descent_below_entry_m: float = Field(0.03, gt=0.0, le=0.5)
+    """The descent target stops this far below the entry: no contact by then = not found [m]."""
+
+
+class InsertionConfig(_Frozen):
+    """The contact-rich insertion stage (paper eq. 1 and 2)."""
+
+    lambda_reg: float = Field(0.1, ge=0.0, le=1e6)
+    """lambda of eq. 2 [N^2/mm^2]: weight of the pose regulariser (paper: 0.1)."""
+    delta_n: float = Field(1.0, gt=0.0, le=100.0)
+    """delta of eq. 1 [N]: the expected force steps deeper by this per cycle (paper: 1)."""
+    f_max_n: float = Field(-30.0, lt=0.0, ge=-1000.0)
+    """F_max [N], negative (reaction): insertion complete when Fz <= F_max (sim: ~ -30 N)."""
+    contact_threshold_n: float = Field(2.5, gt=0.0, le=100.0)
+    """Contact when |F_xyz| exceeds this during approach [N] (chosen: 5-8x the sensor noise)."""
+    insert_speed_m_s: float = Field(0.005, gt=0.0, le=0.05)
+    """Insertion speed along z relative to the hole [m/s] (paper: capped z speed; chosen 5
+    mm/s, validated below 50 mm/s)."""
+    max_step_lateral_m: float = Field(4e-4, gt=0.0, le=0.01)
+    """Step clamp on |u_x|, |u_y| per decision [m] (chosen: 50 mm/s at 125 Hz)."""
+    max_step_rotation_rad: float = Field(2e-3, gt=0.0, le=0.1)
+    """Step clamp on each rotation component of u per decision [rad] (chosen: 0.25 rad/s)."""
+    solve_ridge: float = Field(1e-9, ge=0.0, le=1.0)
+    """Tikhonov term added to G_u'G_u (relative to its trace) so that lambda = 0 stays solvable
+    [-] (chosen: numerical only)."""
+    control_rotation: bool = True
+    """Let the solve rotate the tool; False keeps the orientation of contact (chosen: on)."""
+    lift_height_m: float = Field(0.03, gt=0.0, le=0.5)
+    """Lift along -z of the hole after completion or a jam [m] (chosen)."""
+    lift_speed_m_s: float = Field(0.02, gt=0.0, le=1.0)
+    """Speed of the lift [m/s] (chosen)."""
+
+
+class FinPeakConfig(_Frozen):
+    """The online fin-peak detector (:mod:`vfal.control.fin_peaks`); forces as push = -Fz."""
+
+    prominence_n: float = Field(2.0, gt=0.0, le=100.0)
+    """A peak counts when the push force falls this far below its running maximum, and a new
+    rise starts when it climbs this far above its running minimum [N] (chosen: sim peaks are
+    5-20 N, sensor noise after averaging ~0.3 N)."""
+    min_peak_n: float = Field(3.0, ge=0.0, le=1000.0)
+    """A peak must reach at least this push force [N] (chosen: below the smallest sim fin)."""
+    smoothing_alpha: float = Field(0.5, gt=0.0, le=1.0)
+    """EMA weight of the newest sample [-] (chosen: light, 2-cycle smoothing)."""
+    expected_peaks: int = Field(8, ge=0, le=100)
+    """Fin peaks of a good insertion (paper: 8 for the cylinder nut; fewer for cross-fin)."""
+    allowed_missing_peaks: int = Field(1, ge=0, le=100)
+    """Peaks that may be missing ("at most one fin outside the hole", paper metric)."""
+    f_hat_max_n: float = Field(-25.0, lt=0.0, ge=-1000.0)
+    """F_hat_max [N], negative: |Fz| beyond it with too few peaks is a jam (chosen: above the
+    largest sim fin peak, 20 N, below |F_max|)."""
+
+
+class RecoveryConfig(_Frozen):
+    """Failure recovery (paper, end of Method)."""
+
+    max_retries: int = Field(3, ge=0, le=100)
+    """Jam recoveries allowed per task before giving up (chosen)."""
+    retreat_height_m: float = Field(0.05, gt=0.0, le=1.0)
+    """Lost tracking: rise this far along -z of the tool to the safe pose [m] (chosen)."""
+    reacquire_dwell_s: float = Field(0.1, ge=0.0, le=10.0)
+    """Tracking must be healthy this long before leaving the retreat [s] (chosen: 2 frames)."""
+
+
+class AdaptiveLambdaConfig(_Frozen):
+    """Adaptive lambda (beyond the paper), see docs/control.md.
+
+    lambda = lambda_min + (lambda_max - lambda_min) * mu * rho with the motion factor
+    mu = |v| / (|v| + speed_half_m_s) and the predictability rho = min(1, sigma_ref^2 /
+    sigma_eff^2), sigma_eff^2 the filter's predicted position variance at execution time
+    inflated by the innovation statistics (NIS / dof when above 1).
+    """
+
+    lambda_min: float = Field(0.01, ge=0.0, le=1e6)
+    """Floor [N^2/mm^2] (paper's ablation range: 0.01)."""
+    lambda_max: float = Field(1.0, ge=0.0, le=1e6)
+    """Ceiling [N^2/mm^2] (paper's ablation range: 1)."""
+    speed_half_m_s: float = Field(0.01, gt=0.0, le=1.0)
+    """Target speed at which the motion factor is one half [m/s] (chosen)."""
+    sigma_ref_m: float = Field(1.5e-3, gt=0.0, le=1.0)
+    """Position std at which the prediction counts as fully trusted [m] (chosen: vision noise)."""
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AdaptiveLambdaConfig:
+        if self.lambda_min > self.lambda_max:
+            raise ValueError(
+                f"lambda_min={self.lambda_min} must be <= lambda_max={self.lambda_max}"
+            )
+        return self
+
+
+class ContactPolicy(StrEnum):
+    """What decides the motion in the contact stage."""
+
+    VISION = "vision"
+    """The approach tracker keeps following the hole and descends: no force in the decision."""
+    FORCE = "force"
+    """The (vision-regularised) force solve of eq. 2."""
+
+
+class TerminalVelocity(StrEnum):
+    """Where the terminal velocity of each contact-stage cycle comes from."""
+
+    FILTER = "filter"
+    """The target filter's predicted velocity at execution time (paper, VFAL)."""
+    PRE_CONTACT = "pre_contact"
+    """The filter's velocity predicted at contact, held (force-only methods, notes)."""
+
+
+class MethodConfig(_Frozen):
+    """The knobs that distinguish the named methods (:mod:`vfal.control.methods`)."""
+
+    name: str = "vfal"
+    contact_policy: ContactPolicy = ContactPolicy.FORCE
+    learn_online: bool = True
+    """Update G with LML every decision (False: G stays at the prior G0)."""
+    adaptive_lambda: bool = False
+    """Replace the fixed lambda by the adaptive rule of :class:`AdaptiveLambdaConfig`."""
+    decide_on_vision: bool = False
+    """Synchronous: a new decision only on cycles where a new estimate arrived (blocking on the
+    pose estimator), the command is held in between."""
+    force_at_vision_rate: bool = False
+    """The wrench is sampled only on cycles where a new estimate arrived and held in between."""
+    terminal_velocity: TerminalVelocity = TerminalVelocity.FILTER
+    jam_recovery: bool = True
+    """Act on the fin-peak detector's jam flag (lift, re-initialise)."""
+    retreat_on_lost_in_contact: bool = True
+    """Retreat when tracking is lost during contact (methods that use vision in contact)."""
+
+
+class ControllerConfig(_Frozen):
+    """Everything :class:`vfal.control.VFALController` needs."""
+
+    control_period_s: float = Field(0.008, gt=0.0, le=1.0)
+    """Control cycle [s] (paper: 125 Hz)."""
+    execution_lead_s: float = Field(0.008, ge=0.0, le=1.0)
+    """Execution time of a cycle's command = now + this [s] (chosen: one period, the target is
+    reached at the end of the cycle)."""
+    vision_period_s: float = Field(0.05, gt=0.0, le=10.0)
+    """Nominal period of the pose estimator [s] (paper: 20 Hz); the synchronous methods scale
+    their per-decision steps by it."""
+    method: MethodConfig = MethodConfig()
+    lml: LMLConfig = LMLConfig()
+    target_filter: TargetFilterConfig = TargetFilterConfig()
+    tracker: TrackerConfig = TrackerConfig()
+    insertion: InsertionConfig = InsertionConfig()
+    fin_peaks: FinPeakConfig = FinPeakConfig()
+    recovery: RecoveryConfig = RecoveryConfig()
+    adaptive_lambda: AdaptiveLambdaConfig = AdaptiveLambdaConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ControllerConfig:
+        f_max = self.insertion.f_max_n
+        f_hat = self.fin_peaks.f_hat_max_n
+        if not f_max < f_hat < 0.0:
+            raise ValueError(
+                f"fin_peaks.f_hat_max_n={f_hat} must lie in (insertion.f_max_n={f_max}, 0): "
+                "a jam is flagged before insertion completes"
+            )
+        if self.vision_period_s < self.control_period_s:
+            raise ValueError(
+                f"vision_period_s={self.vision_period_s} must be >= "
+                f"control_period_s={self.control_period_s}"
+            )
+        return self

@@ -1,0 +1,169 @@
+"""The linear contact-force model and its LML online update (paper: Force-Based Adaptive
+Contact Modeling; Tracy et al., arXiv 2312.09190).
+
+Model: the wrench after a control cycle is ``F_i = G s_i`` with the 19-vector state
+
+    s_i = [p_(i-1) (6), F_(i-1) (6), u_i (6), 1]
+
+and ``G = [G_p | G_F | G_u | g]`` (6 x 19). Units of the state (scaled for conditioning: a
+control step is ~0.05 mm, a force ~10 N, so SI metres would make the u columns 1e4 times smaller
+than the force columns):
+
+* pose entries ``p`` and ``u``: position in **mm**, orientation as the **rotation vector in
+  deg** of the tool relative to the task frame N (the tool pose at contact, whose +z is the
+  insertion direction), see :mod:`vfal.control.controller`;
+* wrench entries ``F`` and the prediction: force in **N**, torque in **N m**, in the project's
+  reaction convention (``vfal.spatial.wrench``) rotated into N.
+
+Sign: with the reaction convention, stepping into a surface of stiffness k changes the reading by
+``-k u``. The paper's prior ``G_u = +I`` would then step *into* a lateral wall and back out of the
+hole (method notes, "Sign conventions"), so the prior here is
+
+    G0 = [0 | I | -K0 | 0],   K0 = diag(k0, k0, k0, k_rot, k_rot, k_rot) > 0
+
+(``k0`` in N/mm, ``k_rot`` in N m/deg, :class:`vfal.control.config.LMLConfig`), the
+admittance-like prior of the paper with the sign that makes stepping away from a wall relieve the
+force; tests/control/test_sign_convention.py checks it on a spring wall.
+
+Update (LML): a Kalman filter over vec(G) with random-walk dynamics and the measurement noise
+normalised to 1, so ONE covariance ``Sigma`` (19 x 19) is shared by the six rows:
+
+    Sigma- = Sigma + Q;  z = y - G s;  c = s' Sigma- s + 1;  l = Sigma- s / c
+    G <- G + z l';       Sigma <- (I - l s') Sigma- (I - l s')' + l l'   (Joseph form)
+
+O(19^2) per step instead of the O(114^3) of the Kronecker-form filter it equals
+(tests/control/test_lml.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vfal.control.config import LMLConfig
+
+FloatArray = NDArray[np.float64]
+
+N_WRENCH = 6
+N_STATE = 19
+POSE = slice(0, 6)
+FORCE = slice(6, 12)
+CONTROL = slice(12, 18)
+BIAS = 18
+
+_PSD_TOL = 1e-9
+"""Relative tolerance on negative eigenvalues of a covariance given at construction (roundoff)."""
+
+
+def prior_G(config: LMLConfig) -> FloatArray:
+    """The admittance-like prior G0 = [0 | I | -K0 | 0] (6, 19), see the module docstring."""
+    G0 = np.zeros((N_WRENCH, N_STATE))
+    G0[:, FORCE] = np.eye(N_WRENCH)
+    k = [config.prior_stiffness_n_per_mm] * 3 + [config.prior_rot_stiffness_nm_per_deg] * 3
+    G0[:, CONTROL] = -np.diag(k)
+    return G0
+
+
+def prior_Sigma(config: LMLConfig) -> FloatArray:
+    """Diagonal Sigma0 (19, 19) from the per-block variances of the config."""
+    d = np.empty(N_STATE)
+    d[POSE] = config.sigma0_pose
+    d[FORCE] = config.sigma0_force
+    d[CONTROL] = config.sigma0_control
+    d[BIAS] = config.sigma0_bias
+    return np.diag(d)
+
+
+def _matrix(x: ArrayLike, shape: tuple[int, int], name: str) -> FloatArray:
+    a = np.array(x, dtype=np.float64)
+    if a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: must be finite")
+    return a
+
+
+def _covariance(x: ArrayLike, name: str) -> FloatArray:
+    a = _matrix(x, (N_STATE, N_STATE), name)
+    if not np.allclose(a, a.T, rtol=0.0, atol=_PSD_TOL * max(1.0, float(np.abs(a).max()))):
+        raise ValueError(f"{name}: must be symmetric")
+    lo = float(np.linalg.eigvalsh(a).min())
+    if lo < -_PSD_TOL * max(1.0, float(np.abs(a).max())):
+        raise ValueError(f"{name}: must be positive semi-definite (smallest eigenvalue {lo:.3g})")
+    out: FloatArray = 0.5 * (a + a.T)
+    return out
+
+
+class LinearForceModel:
+    """``F = G s`` with the LML online update (see the module docstring for units and signs).
+
+    Args:
+        G0: Initial model (6, 19). Default: the prior of :func:`prior_G` from ``config``.
+        Sigma0: Initial covariance (19, 19), symmetric PSD. Default: :func:`prior_Sigma`.
+        Q: Process noise per update (19, 19), symmetric PSD. Default:
+            ``config.q_fraction_per_cycle * Sigma0``.
+        config: Source of the defaults (default :class:`LMLConfig()`).
+
+    Attributes:
+        G: Current model (6, 19).
+        Sigma: Current covariance shared by G's rows (19, 19), in units of the measurement noise.
+
+    Raises:
+        ValueError: wrong shape, non-finite entries, or a non-symmetric / non-PSD covariance.
+    """
+
+    def __init__(
+        self,
+        G0: ArrayLike | None = None,
+        Sigma0: ArrayLike | None = None,
+        Q: ArrayLike | None = None,
+        *,
+        config: LMLConfig | None = None,
+    ) -> None:
+        cfg = config if config is not None else LMLConfig()
+        self._G0 = prior_G(cfg) if G0 is None else _matrix(G0, (N_WRENCH, N_STATE), "G0")
+        self._Sigma0 = prior_Sigma(cfg) if Sigma0 is None else _covariance(Sigma0, "Sigma0")
+        self.Q: FloatArray = (
+            cfg.q_fraction_per_cycle * self._Sigma0 if Q is None else _covariance(Q, "Q")
+        )
+        self._eye = np.eye(N_STATE)
+        self.G: FloatArray = self._G0.copy()
+        self.Sigma: FloatArray = self._Sigma0.copy()
+
+    def reset(self) -> None:
+        """Back to G0 and Sigma0 (a new insertion attempt)."""
+        self.G = self._G0.copy()
+        self.Sigma = self._Sigma0.copy()
+
+    def predict(self, s: ArrayLike) -> FloatArray:
+        """Predicted wrench (6,) [N, N m] for the state s (19,)."""
+        out: FloatArray = self.G @ _state(s)
+        return out
+
+    def update(self, s: ArrayLike, wrench: ArrayLike) -> None:
+        """Folds in the wrench (6,) measured after the state s (19,) was applied.
+
+        Raises:
+            ValueError: on a mis-shaped or non-finite input (it would poison G for good).
+        """
+        w = _state(s)
+        y = np.asarray(wrench, dtype=np.float64)
+        if y.shape != (N_WRENCH,):
+            raise ValueError(f"wrench: expected shape ({N_WRENCH},), got {y.shape}")
+        if not (np.isfinite(w).all() and np.isfinite(y).all()):
+            raise ValueError("LinearForceModel.update: state and wrench must be finite")
+        Sm = self.Sigma + self.Q
+        Sw = Sm @ w
+        c = float(w @ Sw) + 1.0
+        gain = Sw / c
+        self.G = self.G + np.outer(y - self.G @ w, gain)
+        A = self._eye - np.outer(gain, w)
+        Sigma = A @ Sm @ A.T + np.outer(gain, gain)
+        self.Sigma = 0.5 * (Sigma + Sigma.T)
+
+
+def _state(s: ArrayLike) -> FloatArray:
+    w = np.asarray(s, dtype=np.float64)
+    if w.shape != (N_STATE,):
+        raise ValueError(f"s: expected shape ({N_STATE},), got {w.shape}")
+    return w
