@@ -126,7 +126,6 @@ class LinearForceModel:
         self.Q: FloatArray = (
             cfg.q_fraction_per_cycle * self._Sigma0 if Q is None else _covariance(Q, "Q")
         )
-        self._eye = np.eye(N_STATE)
         self.G: FloatArray = self._G0.copy()
         self.Sigma: FloatArray = self._Sigma0.copy()
 
@@ -154,11 +153,13 @@ class LinearForceModel:
             raise ValueError("LinearForceModel.update: state and wrench must be finite")
         Sm = self.Sigma + self.Q
         Sw = Sm @ w
-        c = float(w @ Sw) + 1.0
-        gain = Sw / c
-        self.G = self.G + np.outer(y - self.G @ w, gain)
-        A = self._eye - np.outer(gain, w)
-        Sigma = A @ Sm @ A.T + np.outer(gain, gain)
+        gain = Sw / (float(Sw @ w) + 1.0)
+        self.G = self.G + np.multiply.outer(y - self.G @ w, gain)
+        # Joseph form (I - l s') Sm (I - l s')' + l l' by rank-one factors, O(19^2): with
+        # B = (I - l s') Sm = Sm - l Sw', it is B - (B s) l' + l l'. The factor (B s - l)
+        # vanishes for the exact gain; keeping it is what makes the form robust to roundoff.
+        B = Sm - np.multiply.outer(gain, Sw)
+        Sigma = B - np.multiply.outer(B @ w - gain, gain)
         self.Sigma = 0.5 * (Sigma + Sigma.T)
 
 

@@ -1,0 +1,340 @@
+"""Latency-compensated constant-velocity Kalman filter of the hole pose (paper: Asynchronous
+Visual Referencing).
+
+Noise model: each of six coordinates ``z = [x, y, z (m, base frame), r (3, rad)]`` is an
+independent constant-velocity process driven by white acceleration of spectral density ``q``
+(``accel_psd_m2_s3`` for position, ``ang_accel_psd_rad2_s3`` for rotation), observed with white
+noise of std ``position_noise_std_m`` / ``rotation_noise_std_rad``. ``r`` is the rotation vector
+of ``R_ref' R_base_hole``, the hole's rotation relative to a reference orientation ``R_ref``
+taken from the first estimate (the hole turns by a few degrees at most, so the rotation vector is
+a good chart and its rate is the body angular velocity; ``omega_base ~= R_ref r_dot``).
+
+Latency: an estimate is folded in **at its capture time** and the filter then predicts to the
+execution time asked for, so a target seen with latency L is not lagged by v L. Estimates arrive
+late and possibly out of order:
+
+* newer capture time than the filter's: predicted forward and folded in (normal case);
+* older than the filter's but inside ``history_window_s``: the filter is rewound to the snapshot
+  before it and the stored estimates are re-folded in capture order (exact, not approximate);
+* older than the window, or ``now - capture > stale_age_s`` on arrival: dropped as stale;
+* ``lost`` flag (the estimator says it lost the object): no pose is used; tracking is reported
+  lost until an estimate captured later than the flag is accepted;
+* gating: an estimate whose innovation exceeds the chi^2 gate (position or rotation block) is
+  rejected as an outlier; after ``max_consecutive_rejections`` in a row the filter re-initialises
+  on the newest (the target really moved).
+
+With ``compensate_latency=False`` estimates are folded in at their *arrival* time instead (the
+uncompensated variant, used by the synchronous methods and to show the v L error).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfal.control.config import TargetFilterConfig
+from vfal.control.so3 import exp_so3, log_so3
+from vfal.spatial import Pose
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class TargetObservation:
+    """One hole-pose estimate from the vision pipeline.
+
+    Attributes:
+        capture_time_s: When the image was exposed [s], runtime clock.
+        available_time_s: When the estimate reached the controller [s] (capture + latency).
+        T_base_hole: Hole frame in the robot base frame: origin at the centre of the hole's
+            entry, +z into the hole. Ignored when ``lost``.
+        lost: The estimator lost the object (no usable pose).
+    """
+
+    capture_time_s: float
+    available_time_s: float
+    T_base_hole: Pose
+    lost: bool = False
+
+
+class ObservationOutcome(StrEnum):
+    """What the filter did with an estimate."""
+
+    ACCEPTED = "accepted"
+    ACCEPTED_OUT_OF_ORDER = "accepted_out_of_order"
+    INITIALISED = "initialised"
+    REJECTED_OUTLIER = "rejected_outlier"
+    STALE = "stale"
+    LOST = "lost"
+    INVALID = "invalid"
+
+
+class TargetPrediction(NamedTuple):
+    """The hole predicted at one time, base frame.
+
+    Attributes:
+        position_m: (3,) hole origin [m].
+        rotation: (3, 3) R_base_hole.
+        velocity_m_s: (3,) [m/s].
+        angular_velocity_rad_s: (3,) [rad/s].
+        position_var_m2: (3,) predicted variance per base axis [m^2].
+    """
+
+    position_m: FloatArray
+    rotation: FloatArray
+    velocity_m_s: FloatArray
+    angular_velocity_rad_s: FloatArray
+    position_var_m2: FloatArray
+
+    def twist(self) -> FloatArray:
+        """(6,) [v m/s, w rad/s] in the base frame."""
+        return np.concatenate([self.velocity_m_s, self.angular_velocity_rad_s])
+
+
+class TrackingHealth(NamedTuple):
+    """Health of the tracking at one time.
+
+    Attributes:
+        initialised: An estimate has been accepted since the last reset.
+        lost: Not initialised, flagged lost by the estimator, or the newest accepted estimate is
+            older than ``lost_timeout_s``.
+        age_s: now - capture time of the newest accepted estimate [s] (inf if none).
+        nis_ema: Smoothed normalised innovation squared of the position block (3 dof: ~3 when
+            the noise model is right, larger when the target is less predictable than modelled).
+        n_accepted, n_rejected, n_stale, n_out_of_order, n_lost: Counters since construction.
+    """
+
+    initialised: bool
+    lost: bool
+    age_s: float
+    nis_ema: float
+    n_accepted: int
+    n_rejected: int
+    n_stale: int
+    n_out_of_order: int
+    n_lost: int
+
+
+class _Belief(NamedTuple):
+    """Filter state at time t: six independent [value, rate] pairs and their 2x2 covariances."""
+
+    t_s: float
+    x: FloatArray  # (6,) value
+    v: FloatArray  # (6,) rate
+    P00: FloatArray  # (6,) var(value)
+    P01: FloatArray  # (6,) cov(value, rate)
+    P11: FloatArray  # (6,) var(rate)
+    rejections: int
+    nis_ema: float
+
+
+class _Record(NamedTuple):
+    t_fold_s: float
+    capture_time_s: float
+    z: FloatArray  # (6,)
+
+
+_BLOCK_DOF = 3.0
+
+
+class TargetFilter:
+    """Constant-velocity hole filter with latency compensation (see the module docstring)."""
+
+    def __init__(self, config: TargetFilterConfig | None = None) -> None:
+        self.config = config if config is not None else TargetFilterConfig()
+        c = self.config
+        self._q = np.array([c.accel_psd_m2_s3] * 3 + [c.ang_accel_psd_rad2_s3] * 3)
+        self._r = np.array([c.position_noise_std_m**2] * 3 + [c.rotation_noise_std_rad**2] * 3)
+        self._v0_var = np.array(
+            [c.initial_speed_std_m_s**2] * 3 + [c.initial_ang_speed_std_rad_s**2] * 3
+        )
+        self.n_accepted = self.n_rejected = self.n_stale = self.n_out_of_order = self.n_lost = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the target (keeps the counters)."""
+        self._belief: _Belief | None = None
+        self._R_ref = np.eye(3)
+        self._records: list[_Record] = []
+        self._snapshots: list[_Belief] = []  # belief after each record
+        self._newest_capture_s = -math.inf
+        self._lost_flag_capture_s = -math.inf
+
+    @property
+    def initialised(self) -> bool:
+        return self._belief is not None
+
+    def add(self, obs: TargetObservation, now_s: float) -> ObservationOutcome:
+        """Folds in one estimate that became available at or before ``now_s``."""
+        c = self.config
+        t_cap, t_avail = float(obs.capture_time_s), float(obs.available_time_s)
+        if not (math.isfinite(t_cap) and math.isfinite(t_avail)) or t_avail < t_cap:
+            return self._count_invalid()
+        if now_s - t_cap > c.stale_age_s:
+            self.n_stale += 1
+            return ObservationOutcome.STALE
+        if obs.lost:
+            self.n_lost += 1
+            self._lost_flag_capture_s = max(self._lost_flag_capture_s, t_cap)
+            return ObservationOutcome.LOST
+        if not obs.T_base_hole.is_finite():
+            return self._count_invalid()
+        t_fold = t_cap if c.compensate_latency else t_avail
+        if self._belief is None:
+            self._initialise(obs.T_base_hole, t_fold, t_cap)
+            return ObservationOutcome.INITIALISED
+        z = self._coordinates(obs.T_base_hole)
+        if t_fold >= self._belief.t_s:
+            belief, accepted = self._fold(self._belief, t_fold, z)
+            return self._commit(belief, accepted, _Record(t_fold, t_cap, z), obs.T_base_hole)
+        return self._fold_out_of_order(_Record(t_fold, t_cap, z))
+
+    def predict(self, t_s: float) -> TargetPrediction:
+        """The hole at time ``t_s`` (normally the cycle's execution time).
+
+        Raises:
+            RuntimeError: if no estimate has been accepted yet.
+        """
+        b = self._belief
+        if b is None:
+            raise RuntimeError("TargetFilter.predict: no estimate accepted yet")
+        dt = t_s - b.t_s
+        x = b.x + b.v * dt
+        P00 = b.P00 + dt * (2.0 * b.P01 + dt * b.P11) + self._q * (dt**3 / 3.0)
+        R = self._R_ref @ exp_so3(x[3:])
+        return TargetPrediction(x[:3], R, b.v[:3], self._R_ref @ b.v[3:], P00[:3])
+
+    def health(self, now_s: float) -> TrackingHealth:
+        """Tracking health at ``now_s``."""
+        b = self._belief
+        age = now_s - self._newest_capture_s if b is not None else math.inf
+        flagged = self._lost_flag_capture_s >= self._newest_capture_s
+        lost = b is None or flagged or age > self.config.lost_timeout_s
+        return TrackingHealth(
+            initialised=b is not None,
+            lost=lost,
+            age_s=age,
+            nis_ema=b.nis_ema if b is not None else math.inf,
+            n_accepted=self.n_accepted,
+            n_rejected=self.n_rejected,
+            n_stale=self.n_stale,
+            n_out_of_order=self.n_out_of_order,
+            n_lost=self.n_lost,
+        )
+
+    # -- internals -------------------------------------------------------------------------
+
+    def _count_invalid(self) -> ObservationOutcome:
+        self.n_rejected += 1
+        return ObservationOutcome.INVALID
+
+    def _coordinates(self, T: Pose) -> FloatArray:
+        return np.concatenate([T.position_m, log_so3(self._R_ref.T @ T.rotation)])
+
+    def _initialise(self, T: Pose, t_fold: float, t_cap: float) -> None:
+        self.reset()
+        self._R_ref = T.rotation.copy()
+        z = self._coordinates(T)
+        zeros = np.zeros(6)
+        belief = _Belief(
+            t_fold, z, zeros, self._r.copy(), zeros, self._v0_var.copy(), 0, _BLOCK_DOF
+        )
+        self._belief = belief
+        self._records = [_Record(t_fold, t_cap, z)]
+        self._snapshots = [belief]
+        self._newest_capture_s = t_cap
+        self.n_accepted += 1
+
+    def _fold(self, b: _Belief, t_fold: float, z: FloatArray) -> tuple[_Belief, bool]:
+        """Predict to t_fold, gate, update. Returns the new belief and whether z was used."""
+        dt = t_fold - b.t_s
+        q = self._q
+        x = b.x + b.v * dt
+        P00 = b.P00 + dt * (2.0 * b.P01 + dt * b.P11) + q * (dt**3 / 3.0)
+        P01 = b.P01 + dt * b.P11 + q * (dt**2 / 2.0)
+        P11 = b.P11 + q * dt
+        S = P00 + self._r
+        innov = z - x
+        d2 = innov * innov / S
+        d2_pos, d2_rot = float(d2[:3].sum()), float(d2[3:].sum())
+        if d2_pos > self.config.gate_chi2 or d2_rot > self.config.gate_chi2:
+            return _Belief(t_fold, x, b.v, P00, P01, P11, b.rejections + 1, b.nis_ema), False
+        K0, K1 = P00 / S, P01 / S
+        alpha = self.config.nis_ema_alpha
+        return (
+            _Belief(
+                t_fold,
+                x + K0 * innov,
+                b.v + K1 * innov,
+                P00 * (1.0 - K0),
+                P01 * (1.0 - K0),
+                P11 - K1 * P01,
+                0,
+                (1.0 - alpha) * b.nis_ema + alpha * d2_pos,
+            ),
+            True,
+        )
+
+    def _commit(
+        self, belief: _Belief, accepted: bool, record: _Record, T: Pose
+    ) -> ObservationOutcome:
+        if not accepted:
+            self.n_rejected += 1
+            if belief.rejections >= self.config.max_consecutive_rejections:
+                self._initialise(T, record.t_fold_s, record.capture_time_s)
+                return ObservationOutcome.INITIALISED
+            # The belief is not moved forward in time by a rejected estimate: a later
+            # out-of-order arrival must still be able to fold in before it.
+            assert self._belief is not None
+            self._belief = self._belief._replace(rejections=belief.rejections)
+            return ObservationOutcome.REJECTED_OUTLIER
+        self._belief = belief
+        self._records.append(record)
+        self._snapshots.append(belief)
+        self._newest_capture_s = max(self._newest_capture_s, record.capture_time_s)
+        self.n_accepted += 1
+        self._trim()
+        return ObservationOutcome.ACCEPTED
+
+    def _fold_out_of_order(self, record: _Record) -> ObservationOutcome:
+        times = [r.t_fold_s for r in self._records]
+        k = bisect.bisect_right(times, record.t_fold_s)
+        newest = self._records[-1].t_fold_s
+        if k == 0 or newest - record.t_fold_s > self.config.history_window_s:
+            self.n_stale += 1
+            return ObservationOutcome.STALE
+        self.n_out_of_order += 1
+        records = [*self._records[:k], record, *self._records[k:]]
+        snapshots = self._snapshots[:k]
+        belief = snapshots[-1]
+        kept = records[:k]
+        used_new = False
+        for r in records[k:]:
+            belief_next, accepted = self._fold(belief, r.t_fold_s, r.z)
+            if accepted:
+                belief = belief_next
+                kept.append(r)
+                snapshots.append(belief)
+                used_new = used_new or r is record
+        self._records, self._snapshots, self._belief = kept, snapshots, belief
+        if not used_new:
+            self.n_rejected += 1
+            return ObservationOutcome.REJECTED_OUTLIER
+        self._newest_capture_s = max(self._newest_capture_s, record.capture_time_s)
+        self.n_accepted += 1
+        return ObservationOutcome.ACCEPTED_OUT_OF_ORDER
+
+    def _trim(self) -> None:
+        horizon = self._records[-1].t_fold_s - self.config.history_window_s
+        k = 0
+        while k < len(self._records) - 1 and self._records[k].t_fold_s < horizon:
+            k += 1
+        if k:
+            del self._records[:k]
+            del self._snapshots[:k]

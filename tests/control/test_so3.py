@@ -1,0 +1,32 @@
+"""The hot-path SO(3) maps against scipy, near-degenerate angles included."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from vfal.control.so3 import exp_so3, log_so3
+
+unit = st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3)
+angles = st.one_of(
+    st.floats(0.0, 1e-8), st.floats(1e-8, 1e-3), st.floats(1e-3, 3.0), st.floats(3.0, math.pi)
+)
+
+
+@given(axis=unit, angle=angles)
+@settings(max_examples=300, deadline=None)
+def test_exp_and_log_match_scipy(axis: tuple[float, float, float], angle: float) -> None:
+    rv = angle * np.asarray(axis) / np.linalg.norm(axis)
+    R = exp_so3(rv)
+    # Both closed forms in double precision: 1e-12 is ~1e4 ulp of headroom.
+    np.testing.assert_allclose(R, Rotation.from_rotvec(rv).as_matrix(), atol=1e-12)
+    back = log_so3(R)
+    if angle < math.pi - 1e-6:
+        # Away from pi the log is unique and well conditioned (error ~ eps / sin(theta)).
+        np.testing.assert_allclose(back, rv, atol=1e-9)
+    # At and near pi, rv and -rv are the same rotation: compare rotations instead.
+    np.testing.assert_allclose(exp_so3(back), R, atol=1e-7)
