@@ -1,0 +1,102 @@
+"""The closed-form solve of eq. 2, its post-processing, and the adaptive lambda."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfal.control.config import AdaptiveLambdaConfig
+from vfal.control.vision_regularised import (
+    adaptive_lambda,
+    expected_force,
+    shape_step,
+    solve_control,
+)
+
+
+def _objective(G, p, F, F_exp, p_t, lam, u):  # type: ignore[no-untyped-def]
+    s = np.concatenate([p, F, u, [1.0]])
+    return np.sum((F_exp - G @ s) ** 2) + lam * np.sum((p + u - p_t) ** 2)
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("lam", [1e-3, 0.1, 10.0])
+def test_solve_equals_lstsq_minimiser_and_gradient_vanishes(seed: int, lam: float) -> None:
+    rng = np.random.default_rng(seed)
+    G = rng.normal(size=(6, 19))
+    p, F, F_exp, p_t = (rng.normal(size=6) for _ in range(4))
+    u = solve_control(G, p, F, F_exp, p_t, lam)
+    Gu = G[:, 12:18]
+    c = G[:, :6] @ p + G[:, 6:12] @ F + G[:, 18]
+    A = np.vstack([Gu, np.sqrt(lam) * np.eye(6)])
+    b = np.concatenate([F_exp - c, np.sqrt(lam) * (p_t - p)])
+    u_ref = np.linalg.lstsq(A, b, rcond=None)[0]
+    # Normal equations vs QR/SVD on a condition number < 1e4: agreement ~1e-12; 1e-9 is
+    # loose enough for any BLAS and far below a wrong sign or missing term (O(1)).
+    np.testing.assert_allclose(u, u_ref, rtol=0.0, atol=1e-9)
+    # Central differences of a quadratic are exact up to roundoff (~eps J / h ~ 1e-10 here).
+    h = 1e-4
+    grad = np.array(
+        [
+            (
+                _objective(G, p, F, F_exp, p_t, lam, u + h * e)
+                - _objective(G, p, F, F_exp, p_t, lam, u - h * e)
+            )
+            / (2 * h)
+            for e in np.eye(6)
+        ]
+    )
+    assert np.max(np.abs(grad)) < 1e-7
+    # And the solution is a strict minimum: any step raises the objective.
+    J0 = _objective(G, p, F, F_exp, p_t, lam, u)
+    assert all(_objective(G, p, F, F_exp, p_t, lam, u + 1e-3 * e) > J0 for e in np.eye(6))
+
+
+def test_expected_force_eq1() -> None:
+    F = np.array([3.0, -1.0, -5.0, 0.2, 0.1, 0.0])
+    np.testing.assert_array_equal(expected_force(F, 1.0, -30.0), [0, 0, -6.0, 0, 0, 0])
+    F[2] = -29.5
+    np.testing.assert_array_equal(expected_force(F, 1.0, -30.0), [0, 0, -30.0, 0, 0, 0])
+
+
+def test_lambda_zero_is_solvable_with_ridge_and_singular_Gu() -> None:
+    G = np.zeros((6, 19))
+    G[:, 6:12] = np.eye(6)
+    G[0, 12] = -1.0  # only x is controllable
+    u = solve_control(
+        G, np.zeros(6), np.array([-2.0, 1, 0, 0, 0, 0]), np.zeros(6), np.zeros(6), 0.0, ridge=1e-9
+    )
+    assert np.all(np.isfinite(u))
+    assert u[0] == pytest.approx(-2.0, rel=1e-6)  # F_x = -2 - u_x -> 0 needs u_x = -2
+
+
+def test_shape_step_normalises_z_and_keeps_lateral_direction() -> None:
+    u = np.array([3.0, -4.0, 0.8, 0.0, 0.3, -0.4])
+    out = shape_step(
+        u, target_dz_mm=0.1, insert_step_mm=0.04, max_lateral_mm=0.5, max_rotation_deg=0.1
+    )
+    assert out[2] == pytest.approx(0.14)  # hole motion + insertion step
+    np.testing.assert_allclose(out[:2], [0.3, -0.4])  # |(3,-4)| = 5 scaled to 0.5
+    np.testing.assert_allclose(out[3:], [0.0, 0.06, -0.08])
+    # The solve asks to go no deeper relative to the hole: depth is held, never reversed.
+    held = shape_step(np.array([0.0, 0.0, 0.05, 0, 0, 0]), 0.1, 0.04, 0.5, 0.1)
+    assert held[2] == pytest.approx(0.1)
+    # Small steps are untouched laterally.
+    small = shape_step(np.array([0.1, -0.1, 1.0, 0.01, 0, 0]), 0.0, 0.04, 0.5, 0.1)
+    np.testing.assert_allclose(small[[0, 1, 3]], [0.1, -0.1, 0.01])
+
+
+def test_adaptive_lambda_follows_the_papers_rule() -> None:
+    cfg = AdaptiveLambdaConfig(
+        lambda_min=0.01, lambda_max=1.0, speed_half_m_s=0.01, sigma_ref_m=1.5e-3
+    )
+    var_good = (1e-3) ** 2
+    fast_predictable = adaptive_lambda(cfg, 0.05, var_good, 3.0)
+    quasi_static = adaptive_lambda(cfg, 0.0, var_good, 3.0)
+    fast_unpredictable = adaptive_lambda(cfg, 0.05, var_good, 60.0)
+    fast_stale = adaptive_lambda(cfg, 0.05, (6e-3) ** 2, 3.0)
+    assert quasi_static == pytest.approx(0.01)
+    assert fast_predictable == pytest.approx(0.01 + 0.99 * 0.05 / 0.06)
+    assert fast_unpredictable < 0.2 * fast_predictable
+    assert fast_stale < 0.2 * fast_predictable
+    assert all(0.01 <= x <= 1.0 for x in (fast_predictable, fast_unpredictable, fast_stale))
