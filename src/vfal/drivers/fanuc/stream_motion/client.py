@@ -1,0 +1,593 @@
+"""The Stream Motion client: one UDP session with a FANUC controller, as a ``RobotMotion``.
+
+Life cycle (each step raises a specific :class:`StreamMotionError` before any motion)::
+
+    client = StreamMotionClient(StreamMotionConfig(host="127.0.0.1", port=60015), chain)
+    client.connect()   # capability get/set, threshold tables, force sensor config
+    client.start()     # start packet, first status checked, background thread answers statuses
+    ...                # runtime: client.command(T_base_tool_target, twist) once per cycle
+    client.stop()      # decelerate, is_last_command, stop packet
+    client.close()
+
+Threads: a receive thread answers every status packet with exactly one command (same
+``sequence_no``). What it sends comes from a jerk-limited tracker
+(:mod:`vfal.safety.jerk_limiter`) that moves the wire set-point toward the latest target set by
+:meth:`command`; the tracker runs below the controller's threshold tables times
+``limit_margin``, so a velocity, acceleration or jerk limit is never exceeded on the wire, and
+a TCP step above the speed cap is replaced by a braking step. If :meth:`command` goes quiet for
+``command_timeout_s`` the thread brakes to a stop by itself: the controller only coasts (the
+reference: 70-120 ms at the last velocity), so the client is the backstop.
+
+Faults (documented in docs/hardware.md): a duplicate or older status is ignored; a gap in the
+status sequence (lost or reordered packets) is filled by also sending the commands for the
+missed sequence numbers that the controller can still use (``start_move`` buffering); a
+malformed datagram is counted and dropped; a status with the error or e-stop bit set, or no
+status for ``status_timeout_s``, stops all commanding (``fault`` is set; no exception is raised
+in the runtime's thread).
+
+Units: the controller speaks mm, deg and W-P-R; everything public here is SI (m, rad, s) in the
+robot base frame. Only ``config.host:config.port`` is ever sent to (the socket is connected).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Literal, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from vfal.drivers.fanuc.stream_motion import packets as pk
+from vfal.drivers.fanuc.stream_motion.limits import StreamLimits
+from vfal.drivers.fanuc.stream_motion.units import (
+    joints_deg,
+    joints_rad,
+    pose_to_xyzwpr,
+)
+from vfal.drivers.pose_config import PoseConfig
+from vfal.drivers.realtime_clock import MonotonicClock
+from vfal.interfaces import Clock, ToolState
+from vfal.kinematics import Chain, solve_ik
+from vfal.safety.jerk_limiter import TrackerState, brake_step, desired_velocity, velocity_step
+from vfal.spatial import Pose
+
+FloatArray = NDArray[np.float64]
+
+STREAM_MOTION_PORT = 60015
+
+TCP_SOFT_CAP_FRACTION = 0.85
+"""The tracker aims at this fraction of the (margined) TCP cap; the rest absorbs the lag of
+the jerk-limited velocity loop and the curvature of the joint-to-TCP map."""
+
+_Reply = TypeVar("_Reply", pk.CapabilityPacket, pk.ThresholdResponse)
+
+
+class StreamMotionError(RuntimeError):
+    """Base class of the client's errors; raised only by connect/start, never mid-stream."""
+
+
+class ControllerUnreachableError(StreamMotionError):
+    """No answer from the controller's address within the reply timeout."""
+
+
+class ProtocolVersionError(StreamMotionError):
+    """The controller speaks another Stream Motion version than this client."""
+
+
+class RobotNotReadyError(StreamMotionError):
+    """The first status shows the robot in error or e-stopped."""
+
+
+def _ip_literal(host: str) -> str:
+    try:
+        return str(ipaddress.ip_address(host))
+    except ValueError as e:
+        raise ValueError(
+            f"host: {host!r} is not an IP address literal (no name lookups: a client only sends "
+            "to the address it is given)"
+        ) from e
+
+
+class StreamMotionConfig(BaseModel):
+    """Client settings. Defaults suit a CRX on an R-30iB Mini Plus.
+
+    Attributes:
+        host: Controller IP address (a literal; no name lookup).
+        port: Controller UDP port [1, 65535].
+        command_mode: ``joint`` or ``cartesian`` for the whole session.
+        start_move: Commands the controller buffers before motion starts [1, 9]; also how many
+            cycles late a command may be (a lost status can be filled while < start_move).
+        reply_timeout_s: Wait for a query reply or the first status [s].
+        query_retries: Tries per query (UDP may drop one).
+        status_timeout_s: No status for this long while streaming -> fault [s].
+        command_timeout_s: No :meth:`~StreamMotionClient.command` for this long -> brake [s].
+        stop_timeout_s: Longest deceleration before is_last_command is sent anyway [s].
+        limit_margin: Fraction of the controller's limits the client uses (0, 1].
+        request_force: Ask for status type 204 (force) with a type-205 packet.
+        force_sensor_type: 1 embedded, 2 external (with ``request_force``).
+        tau_position_s, tau_velocity_s: Tracker time constants [s].
+        T_userframe_base: Robot base in the controller's active user frame (Cartesian mode).
+        T_tool_utool: The controller's active UTOOL in the project's tool frame (Cartesian
+            mode and status Cartesian positions).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    host: str
+    port: int = Field(default=STREAM_MOTION_PORT, ge=1, le=65535)
+    command_mode: Literal["joint", "cartesian"] = "joint"
+    start_move: int = Field(default=3, ge=1, le=9)
+    reply_timeout_s: float = Field(default=0.5, gt=0.0, le=10.0)
+    query_retries: int = Field(default=3, ge=1, le=10)
+    status_timeout_s: float = Field(default=0.1, gt=0.0, le=1.0)
+    command_timeout_s: float = Field(default=0.05, gt=0.0, le=1.0)
+    stop_timeout_s: float = Field(default=3.0, gt=0.0, le=30.0)
+    limit_margin: float = Field(default=0.95, gt=0.0, le=1.0)
+    request_force: bool = False
+    force_sensor_type: Literal[1, 2] = 1
+    tau_position_s: float = Field(default=0.064, gt=0.0, le=1.0)
+    tau_velocity_s: float = Field(default=0.016, gt=0.0, le=1.0)
+    T_userframe_base: PoseConfig = PoseConfig()
+    T_tool_utool: PoseConfig = PoseConfig()
+
+    @field_validator("host")
+    @classmethod
+    def _check_host(cls, v: str) -> str:
+        return _ip_literal(v)
+
+
+@dataclass
+class StreamStats:
+    """Counters of one session (read them after :meth:`StreamMotionClient.stop`)."""
+
+    packets_sent: int = 0
+    packets_received: int = 0
+    statuses: int = 0
+    malformed: int = 0
+    duplicates_or_stale: int = 0
+    sequence_gaps: int = 0
+    gap_commands_sent: int = 0
+    tcp_speed_interventions: int = 0
+    command_timeouts: int = 0
+    ik_failures: int = 0
+    rejected_targets: int = 0
+    faults: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ForceSample:
+    """Raw type-204 force: receipt time [s] on the client's clock, (6,) [N, N m]."""
+
+    time_s: float
+    force: FloatArray
+
+
+class StreamMotionClient:
+    """Implements :class:`vfal.interfaces.RobotMotion` over Stream Motion.
+
+    Args:
+        config: Where and how to stream.
+        chain: Arm kinematics with the project's tool (poses <-> joints, TCP speed check).
+        clock: Time base for the runtime's time stamps.
+    """
+
+    def __init__(self, config: StreamMotionConfig, chain: Chain, clock: Clock | None = None):
+        self.config = config
+        self.chain = chain
+        self.clock: Clock = clock if clock is not None else MonotonicClock()
+        self.stats = StreamStats()
+        self.limits: StreamLimits | None = None
+        self.capability: pk.CapabilityPacket | None = None
+        self._n = chain.spec.n
+        self._T_uf_base = config.T_userframe_base.to_pose()
+        self._T_tool_utool = config.T_tool_utool.to_pose()
+        self._dt_s = chain.spec.cycle_s
+        self._sock: socket.socket | None = None
+        self._lock = threading.Lock()
+        self._new_status = threading.Condition(self._lock)
+        self._thread: threading.Thread | None = None
+        self._stop_thread = threading.Event()
+        self._stopping = False
+        self._stop_started_s = 0.0
+        self._finished = threading.Event()
+        self._fault: str | None = None
+        self._last_seq: int | None = None
+        self._last_sent_seq: int | None = None
+        self._state: TrackerState | None = None
+        self._q_target: FloatArray | None = None
+        self._qdot_ff = np.zeros(self._n)
+        self._target_time_s = -np.inf
+        self._q_meas: FloatArray | None = None
+        self._qdot_meas = np.zeros(self._n)
+        self._meas_time_s = 0.0
+        self._meas_stamp_ms: int | None = None
+        self._status_time_s = 0.0
+        self._forces: deque[ForceSample] = deque(maxlen=1024)
+        self._data_style = (
+            pk.JOINT_DATA_STYLE if config.command_mode == "joint" else pk.CARTESIAN_DATA_STYLE
+        )
+
+    # ----------------------------------------------------------------- RobotMotion interface
+
+    @property
+    def control_period_s(self) -> float:
+        return self._dt_s
+
+    def command(self, T_base_tool_target: Pose, twist_base_tool_terminal: FloatArray) -> None:
+        """Sets the target the tracker moves toward; ignored (counted) if non-finite or if IK
+        does not converge, so the previous target stays."""
+        twist = np.asarray(twist_base_tool_terminal, dtype=np.float64).reshape(-1)
+        if (
+            not T_base_tool_target.is_finite()
+            or twist.shape != (6,)
+            or not np.all(np.isfinite(twist))
+        ):
+            self.stats.rejected_targets += 1
+            return
+        with self._lock:
+            seed = self._q_target if self._q_target is not None else self._q_meas
+        if seed is None:
+            self.stats.rejected_targets += 1
+            return
+        ik = solve_ik(self.chain, T_base_tool_target, seed, max_iterations=50)
+        if not ik.converged:
+            self.stats.ik_failures += 1
+            return
+        J = self.chain.jacobian(ik.q)
+        damping = 1e-3  # [m or rad], as solve_ik's: bounded joint rates near singularities
+        qdot_ff = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), twist)
+        with self._lock:
+            self._q_target = ik.q
+            self._qdot_ff = qdot_ff
+            self._target_time_s = time.monotonic()
+
+    def command_joints(self, q_target_rad: FloatArray, qdot_ff_rad_s: FloatArray) -> None:
+        """Joint-space variant of :meth:`command` (setup moves, tests)."""
+        q = np.asarray(q_target_rad, dtype=np.float64).reshape(-1)
+        qd = np.asarray(qdot_ff_rad_s, dtype=np.float64).reshape(-1)
+        if q.shape != (self._n,) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+            self.stats.rejected_targets += 1
+            return
+        lo, hi = self.chain.spec.lower_rad, self.chain.spec.upper_rad
+        with self._lock:
+            self._q_target = np.clip(q, lo, hi)
+            self._qdot_ff = qd
+            self._target_time_s = time.monotonic()
+
+    def tool_state(self) -> ToolState:
+        """Tool pose from the latest status's joint angles (FK of the project's chain) and the
+        twist from the joint-angle difference of the last two statuses."""
+        with self._lock:
+            q, qdot, t = self._q_meas, self._qdot_meas.copy(), self._meas_time_s
+        if q is None:
+            raise StreamMotionError("no status received yet: call connect() and start() first")
+        T = self.chain.fk(q)
+        return ToolState(t, T, self.chain.jacobian(q) @ qdot)
+
+    # ----------------------------------------------------------------- extra accessors
+
+    def joint_positions_rad(self) -> FloatArray:
+        with self._lock:
+            if self._q_meas is None:
+                raise StreamMotionError("no status received yet")
+            return self._q_meas.copy()
+
+    @property
+    def fault(self) -> str | None:
+        """Why commanding stopped (error/e-stop bit, status timeout), None while healthy."""
+        return self._fault
+
+    @property
+    def is_streaming(self) -> bool:
+        return self._thread is not None and self._thread.is_alive() and self._fault is None
+
+    def wait_for_status(self, timeout_s: float) -> bool:
+        """Blocks until the next status arrives (to phase-lock a loop); False on timeout."""
+        with self._new_status:
+            n = self.stats.statuses
+            return self._new_status.wait_for(lambda: self.stats.statuses > n, timeout_s)
+
+    def take_force_samples(self) -> list[ForceSample]:
+        """Type-204 force samples received since the previous call, oldest first."""
+        with self._lock:
+            out = list(self._forces)
+            self._forces.clear()
+        return out
+
+    def reset_force_sensor(self) -> None:
+        """Sends the type-205 packet with ``do_reset = 1`` (zeroes the controller's sensor)."""
+        self._send(pk.ForceSensorConfigPacket(1, self.config.force_sensor_type).to_bytes())
+
+    # ----------------------------------------------------------------- session
+
+    def connect(self) -> None:
+        """Opens the socket and reads capability and limits; raises before any motion."""
+        if self._sock is not None:
+            raise StreamMotionError("connect() called twice")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.connect((self.config.host, self.config.port))
+        self._sock = sock
+        try:
+            cap = self._query(
+                pk.CapabilityPacket(pk.PacketType.GET_CAPABILITY), pk.CapabilityPacket
+            )
+            if cap.available_version < pk.PROTOCOL_VERSION or cap.version_no != pk.PROTOCOL_VERSION:
+                raise ProtocolVersionError(
+                    f"controller {self._address} speaks Stream Motion version "
+                    f"{cap.available_version} (reply version {cap.version_no}); this client "
+                    f"needs version {pk.PROTOCOL_VERSION}"
+                )
+            if cap.sampling_rate <= 0:
+                raise StreamMotionError(f"controller reports sampling_rate {cap.sampling_rate} ms")
+            self._dt_s = cap.sampling_rate / 1000.0
+            self.capability = self._query(
+                pk.CapabilityPacket(
+                    pk.PacketType.SET_CAPABILITY,
+                    start_move=self.config.start_move,
+                    rob_status_use_tcp=1,
+                ),
+                pk.CapabilityPacket,
+            )
+            tables: dict[tuple[int, int], pk.ThresholdResponse] = {}
+            for axis in range(1, self._n + 1):
+                for ttype in pk.ThresholdType:
+                    r = self._query(pk.ThresholdRequest(axis, ttype), pk.ThresholdResponse)
+                    if (r.axis_number, r.threshold_type) != (axis, ttype):
+                        raise StreamMotionError(
+                            f"threshold reply for axis {r.axis_number} type {r.threshold_type}, "
+                            f"asked for axis {axis} type {int(ttype)}"
+                        )
+                    tables[(axis, int(ttype))] = r
+            self.limits = StreamLimits.from_thresholds(tables, self._n)
+            if self.config.request_force:
+                self._send(pk.ForceSensorConfigPacket(0, self.config.force_sensor_type).to_bytes())
+        except BaseException:
+            self.close()
+            raise
+
+    def start(self) -> None:
+        """Sends the start packet, checks the first status, starts answering statuses."""
+        if self._sock is None or self.limits is None:
+            raise StreamMotionError("start() before connect()")
+        self._send(pk.StartPacket().to_bytes())
+        deadline = time.monotonic() + self.config.reply_timeout_s
+        status: pk.StatusPacket | None = None
+        while status is None:
+            data = self._recv_until(deadline)
+            if data is None:
+                raise ControllerUnreachableError(
+                    f"no status from {self._address} within {self.config.reply_timeout_s} s of "
+                    "the start packet: is the STREAM_MOTN program running (launch it over RMI)?"
+                )
+            try:
+                pkt = pk.decode_robot_packet(data)
+            except pk.PacketError:
+                self.stats.malformed += 1
+                continue
+            if isinstance(pkt, pk.StatusPacket):
+                status = pkt
+        if status.version_no != pk.PROTOCOL_VERSION:
+            raise ProtocolVersionError(
+                f"status packet version {status.version_no} from {self._address}; this client "
+                f"needs version {pk.PROTOCOL_VERSION}"
+            )
+        if status.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
+            self._send(pk.StopPacket().to_bytes())
+            raise RobotNotReadyError(
+                f"robot_status {status.robot_status:#04x} (error or e-stop) at start; reset the "
+                "controller before streaming"
+            )
+        q0 = joints_rad(status.joint_angle_deg[: self._n])
+        with self._lock:
+            self._state = TrackerState.at_rest(q0)
+            self._q_target = q0.copy()
+            self._target_time_s = time.monotonic()
+        self._on_status(status)
+        self._thread = threading.Thread(target=self._run, name="stream-motion-rx", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Decelerates to rest, sends ``is_last_command = 1`` then the stop packet. Safe to call
+        in any state; never raises because of the robot's state."""
+        if self._thread is not None and self._thread.is_alive() and self._fault is None:
+            self._stop_started_s = time.monotonic()
+            self._stopping = True
+            self._finished.wait(self.config.stop_timeout_s + 1.0)
+        self._stop_thread.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        if self._sock is not None:
+            self._send(pk.StopPacket().to_bytes())
+
+    def close(self) -> None:
+        self._stop_thread.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def __enter__(self) -> StreamMotionClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self.close()
+
+    # ----------------------------------------------------------------- internals
+
+    @property
+    def _address(self) -> str:
+        return f"{self.config.host}:{self.config.port}"
+
+    def _send(self, data: bytes) -> None:
+        if self._sock is None:
+            return
+        try:
+            self._sock.send(data)
+            self.stats.packets_sent += 1
+        except OSError as e:
+            self._set_fault(f"send to {self._address} failed: {e}")
+
+    def _recv_until(self, deadline: float) -> bytes | None:
+        assert self._sock is not None
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            self._sock.settimeout(remaining)
+            try:
+                data = self._sock.recv(2048)
+            except TimeoutError:
+                return None
+            except ConnectionRefusedError:
+                # ICMP port unreachable from an earlier send: nothing listens there.
+                continue
+            self.stats.packets_received += 1
+            return data
+
+    def _query(self, request: pk.ClientPacket, reply_type: type[_Reply]) -> _Reply:
+        for _ in range(self.config.query_retries):
+            self._send(request.to_bytes())
+            deadline = time.monotonic() + self.config.reply_timeout_s
+            while (data := self._recv_until(deadline)) is not None:
+                try:
+                    pkt = pk.decode_robot_packet(data)
+                except pk.PacketError:
+                    self.stats.malformed += 1
+                    continue
+                if isinstance(pkt, reply_type):
+                    return pkt
+        raise ControllerUnreachableError(
+            f"no {reply_type.__name__} from {self._address} after {self.config.query_retries} "
+            f"tries of {self.config.reply_timeout_s} s: wrong address or port, or Stream Motion "
+            "(J519) is not enabled"
+        )
+
+    def _set_fault(self, why: str) -> None:
+        if self._fault is None:
+            self._fault = why
+            self.stats.faults.append(why)
+
+    def _run(self) -> None:
+        assert self._sock is not None
+        while not self._stop_thread.is_set() and not self._finished.is_set():
+            data = self._recv_until(time.monotonic() + self.config.status_timeout_s)
+            if data is None:
+                if self._fault is None:
+                    self._set_fault(f"no status for {self.config.status_timeout_s} s")
+                if self._stop_thread.wait(self.config.status_timeout_s):
+                    return
+                continue
+            try:
+                pkt = pk.decode_robot_packet(data)
+            except pk.PacketError:
+                self.stats.malformed += 1
+                continue
+            if isinstance(pkt, pk.StatusPacket):
+                self._on_status(pkt)
+
+    def _on_status(self, s: pk.StatusPacket) -> None:
+        if self._last_seq is not None and s.sequence_no <= self._last_seq:
+            self.stats.duplicates_or_stale += 1
+            return
+        now = time.monotonic()
+        q = joints_rad(s.joint_angle_deg[: self._n])
+        with self._lock:
+            if self._q_meas is not None and self._meas_stamp_ms is not None:
+                dt = (s.time_stamp_ms - self._meas_stamp_ms) / 1000.0
+                if dt > 0:
+                    self._qdot_meas = (q - self._q_meas) / dt
+            self._q_meas, self._meas_stamp_ms = q, s.time_stamp_ms
+            self._meas_time_s = self.clock.now_s()
+            if s.force is not None:
+                self._forces.append(ForceSample(self._meas_time_s, s.force.copy()))
+            self.stats.statuses += 1
+            self._new_status.notify_all()
+        first = self._last_seq is None
+        gap = 0 if self._last_seq is None else s.sequence_no - self._last_seq - 1
+        self._last_seq = s.sequence_no
+        if s.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
+            self._set_fault(f"robot_status {s.robot_status:#04x} (error or e-stop): stopped")
+        if self._fault is not None or self._finished.is_set():
+            return
+        if self._last_sent_seq is not None:
+            # The controller executes command n start_move cycles after status n: wait for it
+            # to run the final command before the stop packet is sent.
+            if s.sequence_no >= self._last_sent_seq + self.config.start_move:
+                self._finished.set()
+            return
+        if gap > 0:
+            self.stats.sequence_gaps += 1
+        # Commands for sequence numbers the controller can still use: it executes command n
+        # start_move cycles after status n, so the last start_move - 1 missed ones are in time.
+        fill = 0 if first else min(gap, self.config.start_move - 1)
+        for seq in range(s.sequence_no - fill, s.sequence_no + 1):
+            last = self._advance(now)
+            self._send_command(seq, last)
+            if seq != s.sequence_no:
+                self.stats.gap_commands_sent += 1
+            if last:
+                self._last_sent_seq = seq
+                return
+
+    def _advance(self, now: float) -> bool:
+        """Steps the tracker once; True when this is the session's last command."""
+        assert self._state is not None and self.limits is not None
+        lim = self.limits.joints.scaled(self.config.limit_margin)
+        with self._lock:
+            q_t, qd_ff, t_set = self._q_target, self._qdot_ff.copy(), self._target_time_s
+        stale = now - t_set > self.config.command_timeout_s
+        if stale and not self._stopping:
+            self.stats.command_timeouts += 1
+        prev = self._state
+        if self._stopping or stale or q_t is None:
+            nxt = brake_step(prev, lim, self._dt_s, tau_velocity_s=self.config.tau_velocity_s)
+        else:
+            v_des = desired_velocity(
+                prev, q_t, qd_ff, lim, tau_position_s=self.config.tau_position_s
+            )
+            # Scale the joint velocity so that the TCP's stays under the soft cap; the
+            # velocity loop does not overshoot v_des, so the hard cap below is a last resort.
+            tcp_des = float(np.linalg.norm(self.chain.jacobian(prev.position)[:3] @ v_des))
+            soft_cap = self._tcp_cap_m_s * TCP_SOFT_CAP_FRACTION
+            if tcp_des > soft_cap:
+                v_des = v_des * (soft_cap / tcp_des)
+            nxt = velocity_step(prev, v_des, lim, self._dt_s, self.config.tau_velocity_s)
+            if self._tcp_speed_m_s(prev.position, nxt.position) > self._tcp_cap_m_s:
+                self.stats.tcp_speed_interventions += 1
+                nxt = brake_step(prev, lim, self._dt_s, tau_velocity_s=self.config.tau_velocity_s)
+        self._state = nxt
+        if not self._stopping:
+            return False
+        at_rest_rad_s = 1e-6  # [rad/s]: 0.06 mdeg/s, far below any threshold's resolution
+        timed_out = now - self._stop_started_s > self.config.stop_timeout_s
+        return bool(np.all(np.abs(nxt.velocity) < at_rest_rad_s)) or timed_out
+
+    @property
+    def _tcp_cap_m_s(self) -> float:
+        assert self.limits is not None
+        return self.limits.tcp_speed_m_s * self.config.limit_margin
+
+    def _tcp_speed_m_s(self, q0: FloatArray, q1: FloatArray) -> float:
+        p0 = self.chain.fk(q0).position_m
+        p1 = self.chain.fk(q1).position_m
+        return float(np.linalg.norm(p1 - p0)) / self._dt_s
+
+    def _send_command(self, seq: int, last: bool) -> None:
+        assert self._state is not None
+        q = self._state.position
+        if self.config.command_mode == "joint":
+            pos = np.zeros(pk.N_AXES)
+            pos[: self._n] = joints_deg(q)
+        else:
+            T_wire = self._T_uf_base @ self.chain.fk(q) @ self._T_tool_utool
+            pos = np.zeros(pk.N_AXES)
+            pos[:6] = pose_to_xyzwpr(T_wire)
+        self._send(pk.CommandPacket(seq, pos, self._data_style, is_last_command=last).to_bytes())

@@ -1,0 +1,36 @@
+"""The hardware runtime's clock: monotonic time, and a sleep that spins for the last stretch.
+
+``time.sleep`` on Linux wakes up to ~0.1-1 ms late (more under load); a 125 Hz loop with an
+8 ms budget wants its wake-ups tighter than that. :meth:`MonotonicClock.sleep_until` therefore
+sleeps until ``spin_s`` before the deadline and then spins, yielding the GIL on every turn
+(``time.sleep(0)``) so that driver threads keep running.
+"""
+
+from __future__ import annotations
+
+import time
+
+
+class MonotonicClock:
+    """Implements :class:`vfal.interfaces.Clock` on ``time.monotonic`` (seconds since start).
+
+    Args:
+        spin_s: How long before a deadline to stop sleeping and spin [s].
+    """
+
+    def __init__(self, spin_s: float = 1e-3) -> None:
+        if not 0.0 <= spin_s <= 0.1:
+            raise ValueError(f"spin_s: {spin_s} is outside [0, 0.1] s")
+        self._spin_s = spin_s
+        self._t0 = time.monotonic()
+
+    def now_s(self) -> float:
+        return time.monotonic() - self._t0
+
+    def sleep_until(self, t_s: float) -> None:
+        """Returns at or just after ``t_s`` (immediately if it has passed)."""
+        remaining = t_s - self.now_s()
+        if remaining > self._spin_s:
+            time.sleep(remaining - self._spin_s)
+        while self.now_s() < t_s:
+            time.sleep(0)
