@@ -111,7 +111,6 @@ def test_session_cartesian_poses_agree(chain: Chain, wire_ratios: WireRatios) ->
         assert_wire_within_limits(fake, wire_ratios)
 
 
-@pytest.mark.slow
 def test_session_10s_zero_missed_commands(chain: Chain, wire_ratios: WireRatios) -> None:
     with FakeController() as fake:
         run_session(fake, chain, wire_ratios, 10.0)
