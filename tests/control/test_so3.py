@@ -13,7 +13,11 @@ from vfal.control.so3 import exp_so3, log_so3
 
 unit = st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3)
 angles = st.one_of(
-    st.floats(0.0, 1e-8), st.floats(1e-8, 1e-3), st.floats(1e-3, 3.0), st.floats(3.0, math.pi)
+    st.floats(0.0, 1e-8),
+    st.floats(1e-8, 1e-3),
+    st.floats(1e-3, 3.0),
+    st.floats(3.0, math.pi),
+    st.floats(math.pi - 2e-4, math.pi),
 )
 
 
@@ -29,4 +33,4 @@ def test_exp_and_log_match_scipy(axis: tuple[float, float, float], angle: float)
         # Away from pi the log is unique and well conditioned (error ~ eps / sin(theta)).
         np.testing.assert_allclose(back, rv, atol=1e-9)
     # At and near pi, rv and -rv are the same rotation: compare rotations instead.
-    np.testing.assert_allclose(exp_so3(back), R, atol=1e-7)
+    np.testing.assert_allclose(exp_so3(back), R, atol=1e-9)

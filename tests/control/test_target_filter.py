@@ -72,7 +72,7 @@ def test_steady_state_covariance_matches_discrete_riccati() -> None:
     P_prior = solve_discrete_are(F.T, H.T, Qd, np.array([[r]]))
     # The filter's prediction variance one period after an update is the DARE prior.
     t_next = 399 * VISION_PERIOD + T
-    var = f.predict(t_next).position_var_m2[0]
+    var = f.position_variance(t_next)[0]
     # Both converge geometrically (400 updates >> the ~10-update time constant): agreement to
     # 1e-9 relative is roundoff; a wrong Qd term would differ by > 1 %.
     assert var == pytest.approx(P_prior[0, 0], rel=1e-9)

@@ -128,9 +128,9 @@ class InsertionConfig(_Frozen):
     """Step clamp on |u_x|, |u_y| per decision [m] (chosen: 50 mm/s at 125 Hz)."""
     max_step_rotation_rad: float = Field(2e-3, gt=0.0, le=0.1)
     """Step clamp on each rotation component of u per decision [rad] (chosen: 0.25 rad/s)."""
-    solve_ridge: float = Field(1e-9, ge=0.0, le=1.0)
-    """Tikhonov term added to G_u'G_u (relative to its trace) so that lambda = 0 stays solvable
-    [-] (chosen: numerical only)."""
+    solve_ridge: float = Field(1e-8, ge=0.0, le=1.0)
+    """Tikhonov term added to G_u'G_u so that lambda = 0 stays solvable [N^2/mm^2] (chosen:
+    numerical only, 1e-8 of the prior's k0^2 = 1 (N/mm)^2)."""
     control_rotation: bool = True
     """Let the solve rotate the tool; False keeps the orientation of contact (chosen: on)."""
     lift_height_m: float = Field(0.03, gt=0.0, le=0.5)

@@ -62,18 +62,18 @@ class FinPeakDetector:
         a = c.smoothing_alpha
         f = push_force_n if self._f is None else (1.0 - a) * self._f + a * push_force_n
         self._f = f
-        if self._rising:
-            self._max = max(self._max, f)
-            if self._max >= c.min_peak_n and f <= self._max - c.prominence_n:
-                self.peak_count += 1
-                self.peaks_n.append(self._max)
-                self._rising, self._min = False, f
-                return FinEvent.PEAK
-            if not self.jammed and f > -c.f_hat_max_n and self.peak_count < self._required:
-                self.jammed = True
-                return FinEvent.JAM
-        else:
+        if not self._rising:
             self._min = min(self._min, f)
-            if f >= self._min + c.prominence_n:
-                self._rising, self._max = True, f
+            if f < self._min + c.prominence_n:
+                return FinEvent.NONE
+            self._rising, self._max = True, f
+        self._max = max(self._max, f)
+        if self._max >= c.min_peak_n and f <= self._max - c.prominence_n:
+            self.peak_count += 1
+            self.peaks_n.append(self._max)
+            self._rising, self._min = False, f
+            return FinEvent.PEAK
+        if not self.jammed and f > -c.f_hat_max_n and self.peak_count < self._required:
+            self.jammed = True
+            return FinEvent.JAM
         return FinEvent.NONE

@@ -151,15 +151,21 @@ class LinearForceModel:
             raise ValueError(f"wrench: expected shape ({N_WRENCH},), got {y.shape}")
         if not (np.isfinite(w).all() and np.isfinite(y).all()):
             raise ValueError("LinearForceModel.update: state and wrench must be finite")
+        self.update_unchecked(w, y)
+
+    def update_unchecked(self, s: FloatArray, wrench: FloatArray) -> None:
+        """:meth:`update` without the input checks, for the 125 Hz hot path: ``s`` (19,) and
+        ``wrench`` (6,) must be finite float64 arrays (the controller guarantees it)."""
+        outer = np.multiply.outer
         Sm = self.Sigma + self.Q
-        Sw = Sm @ w
-        gain = Sw / (float(Sw @ w) + 1.0)
-        self.G = self.G + np.multiply.outer(y - self.G @ w, gain)
+        Sw = Sm.dot(s)
+        gain = Sw / (Sw.dot(s) + 1.0)
+        self.G = self.G + outer(wrench - self.G.dot(s), gain)
         # Joseph form (I - l s') Sm (I - l s')' + l l' by rank-one factors, O(19^2): with
         # B = (I - l s') Sm = Sm - l Sw', it is B - (B s) l' + l l'. The factor (B s - l)
         # vanishes for the exact gain; keeping it is what makes the form robust to roundoff.
-        B = Sm - np.multiply.outer(gain, Sw)
-        Sigma = B - np.multiply.outer(B @ w - gain, gain)
+        B = Sm - outer(gain, Sw)
+        Sigma = B - outer(B.dot(s) - gain, gain)
         self.Sigma = 0.5 * (Sigma + Sigma.T)
 
 

@@ -15,6 +15,9 @@ FloatArray = NDArray[np.float64]
 
 _SMALL_ANGLE_RAD = 1e-6
 """Below this angle the series forms are exact to double precision (next term ~ theta^2/6)."""
+_NEAR_PI_RAD = math.pi - 1e-3
+"""Above this angle the axis is taken from the symmetric part (the antisymmetric one, ~2 sin
+theta, has too few significant digits left)."""
 
 
 def exp_so3(rotvec_rad: FloatArray) -> FloatArray:
@@ -37,21 +40,23 @@ def exp_so3(rotvec_rad: FloatArray) -> FloatArray:
 
 def log_so3(R: FloatArray) -> FloatArray:
     """Rotation vector (3,) [rad], angle in [0, pi], of a rotation matrix (3, 3)."""
-    tr = float(R[0, 0] + R[1, 1] + R[2, 2])
-    c = min(1.0, max(-1.0, 0.5 * (tr - 1.0)))
-    theta = math.acos(c)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    wx, wy, wz = r21 - r12, r02 - r20, r10 - r01
+    c = 0.5 * (r00 + r11 + r22 - 1.0)
+    s = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz)
+    # atan2 keeps theta accurate at both ends, where acos(c) or asin(s) lose digits.
+    theta = math.atan2(s, c)
     if theta < _SMALL_ANGLE_RAD:
-        out: FloatArray = 0.5 * w
-        return out
-    if theta < math.pi - 1e-4:
-        out = (0.5 * theta / math.sin(theta)) * w
-        return out
-    # Near pi the antisymmetric part vanishes; the axis is the dominant column of R + I.
-    B = 0.5 * (R + np.eye(3))
-    k = int(np.argmax(np.diag(B)))
-    axis = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
-    if float(axis @ w) < 0.0:
+        return np.array([0.5 * wx, 0.5 * wy, 0.5 * wz])
+    if theta < _NEAR_PI_RAD:
+        k = 0.5 * theta / s
+        return np.array([k * wx, k * wy, k * wz])
+    # Near pi the antisymmetric part vanishes; the axis comes from the symmetric part,
+    # (R + R')/2 = cos(theta) I + (1 - cos(theta)) a a', and its sign from the remainder of w.
+    A = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
+    j = int(np.argmax(np.diag(A)))
+    axis = A[:, j] / math.sqrt(max(float(A[j, j]), 1e-300))
+    if axis[0] * wx + axis[1] * wy + axis[2] * wz < 0.0:
         axis = -axis
-    out = theta * axis / float(np.linalg.norm(axis))
+    out: FloatArray = theta * axis / float(np.linalg.norm(axis))
     return out

@@ -81,20 +81,22 @@ class TargetPrediction(NamedTuple):
     Attributes:
         position_m: (3,) hole origin [m].
         rotation: (3, 3) R_base_hole.
-        velocity_m_s: (3,) [m/s].
-        angular_velocity_rad_s: (3,) [rad/s].
-        position_var_m2: (3,) predicted variance per base axis [m^2].
+        twist: (6,) [v m/s, w rad/s] of the hole.
     """
 
     position_m: FloatArray
     rotation: FloatArray
-    velocity_m_s: FloatArray
-    angular_velocity_rad_s: FloatArray
-    position_var_m2: FloatArray
+    twist: FloatArray
 
-    def twist(self) -> FloatArray:
-        """(6,) [v m/s, w rad/s] in the base frame."""
-        return np.concatenate([self.velocity_m_s, self.angular_velocity_rad_s])
+    @property
+    def velocity_m_s(self) -> FloatArray:
+        """(3,) [m/s]."""
+        return self.twist[:3]
+
+    @property
+    def angular_velocity_rad_s(self) -> FloatArray:
+        """(3,) [rad/s]."""
+        return self.twist[3:]
 
 
 class TrackingHealth(NamedTuple):
@@ -206,9 +208,19 @@ class TargetFilter:
             raise RuntimeError("TargetFilter.predict: no estimate accepted yet")
         dt = t_s - b.t_s
         x = b.x + b.v * dt
-        P00 = b.P00 + dt * (2.0 * b.P01 + dt * b.P11) + self._q * (dt**3 / 3.0)
-        R = self._R_ref @ exp_so3(x[3:])
-        return TargetPrediction(x[:3], R, b.v[:3], self._R_ref @ b.v[3:], P00[:3])
+        twist = np.empty(6)
+        twist[:3] = b.v[:3]
+        twist[3:] = self._R_ref.dot(b.v[3:])
+        return TargetPrediction(x[:3], self._R_ref.dot(exp_so3(x[3:])), twist)
+
+    def position_variance(self, t_s: float) -> FloatArray:
+        """(3,) predicted variance of the hole position per base axis at ``t_s`` [m^2]."""
+        b = self._belief
+        if b is None:
+            raise RuntimeError("TargetFilter.position_variance: no estimate accepted yet")
+        dt = t_s - b.t_s
+        P00: FloatArray = b.P00 + dt * (2.0 * b.P01 + dt * b.P11) + self._q * (dt**3 / 3.0)
+        return P00[:3]
 
     def health(self, now_s: float) -> TrackingHealth:
         """Tracking health at ``now_s``."""

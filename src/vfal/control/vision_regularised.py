@@ -27,10 +27,13 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dposv as _dposv
 
 from vfal.control.config import AdaptiveLambdaConfig
 
 FloatArray = NDArray[np.float64]
+
+_EYE6 = np.eye(6)
 
 
 def expected_force(F_prev: FloatArray, delta_n: float, f_max_n: float) -> FloatArray:
@@ -58,15 +61,19 @@ def solve_control(
         F_expected: (6,) eq. 1.
         p_target: (6,) predicted target pose at execution time [mm | deg].
         lambda_reg: lambda >= 0 [N^2/mm^2].
-        ridge: Added to the diagonal relative to trace(G_u' G_u) / 6 (numerical, for lambda=0).
+        ridge: Added to the diagonal [N^2/mm^2] (numerical, keeps lambda = 0 solvable).
     """
     Gu = G[:, 12:18]
-    c = G[:, 0:6] @ p_prev + G[:, 6:12] @ F_prev + G[:, 18]
-    M = Gu.T @ Gu
-    d = lambda_reg + ridge * max(float(np.trace(M)) / 6.0, 1.0)
-    M.flat[::7] += d
-    rhs = Gu.T @ (F_expected - c) + lambda_reg * (p_target - p_prev)
-    return np.asarray(np.linalg.solve(M, rhs), dtype=np.float64)
+    c = G[:, 0:6].dot(p_prev) + G[:, 6:12].dot(F_prev) + G[:, 18]
+    M = Gu.T.dot(Gu)
+    M += (lambda_reg + ridge) * _EYE6
+    rhs = Gu.T.dot(F_expected - c) + lambda_reg * (p_target - p_prev)
+    # M is symmetric positive definite (lambda + ridge > 0): Cholesky through LAPACK directly,
+    # ~5x cheaper than np.linalg.solve's wrapper at this size.
+    _, u, info = _dposv(M, rhs)
+    if info != 0:
+        u = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    return np.asarray(u, dtype=np.float64)
 
 
 def shape_step(
@@ -85,15 +92,15 @@ def shape_step(
         max_lateral_mm: Norm bound of (u_x, u_y) [mm].
         max_rotation_deg: Norm bound of the rotation part [deg]; 0 freezes the orientation.
     """
+    ux, uy, uz, rx, ry, rz = u.tolist()
     out = u.copy()
-    deeper = float(u[2]) - target_dz_mm > 0.0
-    out[2] = target_dz_mm + (insert_step_mm if deeper else 0.0)
-    lat = math.hypot(float(u[0]), float(u[1]))
+    out[2] = target_dz_mm + (insert_step_mm if uz - target_dz_mm > 0.0 else 0.0)
+    lat = math.hypot(ux, uy)
     if lat > max_lateral_mm:
         out[0:2] *= max_lateral_mm / lat
-    rot = math.sqrt(float(u[3] ** 2 + u[4] ** 2 + u[5] ** 2))
+    rot = math.sqrt(rx * rx + ry * ry + rz * rz)
     if rot > max_rotation_deg:
-        out[3:6] *= max_rotation_deg / rot if max_rotation_deg > 0.0 else 0.0
+        out[3:6] *= max_rotation_deg / rot
     return out
 
 
