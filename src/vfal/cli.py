@@ -3,17 +3,87 @@
 Examples:
     vfal scenarios
     vfal sim probe --scenario fixed --json
+    vfal sim probe --scenario my_cell.yaml
 """
 
 from __future__ import annotations
 
+import json
+import sys
+from typing import Annotated
+
 import typer
 
+from vfal.scenario import ScenarioError, builtin_names, load_scenario
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+sim_app = typer.Typer(
+    no_args_is_help=True, help="The simulated cell: probes of what the world does."
+)
+app.add_typer(sim_app, name="sim")
+
+
+def _fail(msg: str) -> None:
+    typer.echo(msg, err=True)
+    raise typer.Exit(code=2)
+
+
+@app.command("scenarios")
+def scenarios_cmd(
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list.")] = False,
+) -> None:
+    """List the built-in scenarios (a path to your own YAML file works wherever a name does).
+
+    Example: vfal scenarios --json
+    """
+    rows = []
+    for name in builtin_names():
+        s = load_scenario(name)
+        rows.append(
+            {"name": name, "base": s.base.kind, "nut": s.nut.kind, "description": s.description}
+        )
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    for r in rows:
+        typer.echo(f"{r['name']:<10} base={r['base']:<9} nut={r['nut']:<10} {r['description']}")
+
+
+@sim_app.command("probe")
+def probe_cmd(
+    scenario: Annotated[str, typer.Option(help="Built-in scenario name or a YAML file.")] = "fixed",
+    seed: Annotated[
+        int | None, typer.Option(help="Trial seed (default: the scenario's).", min=0)
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Run the world's scripted probes: fin peaks of an aligned insertion, seating, penetration,
+    the stock controller's tracking lag, the lateral error a straight push tolerates, speed.
+
+    Example: vfal sim probe --scenario 1d --json
+    """
+    try:
+        scn = load_scenario(scenario)
+    except ScenarioError as err:
+        _fail(str(err))
+        return
+    from vfal.sim.probe import run_probes
+
+    result = run_probes(scn, seed=seed)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    width = max(len(k) for k in result)
+    for k, v in result.items():
+        shown = f"{v:.4g}" if isinstance(v, float) else str(v)
+        typer.echo(f"{k:<{width}}  {shown}")
 
 
 def main() -> None:
-    app()
+    try:
+        app()
+    except BrokenPipeError:
+        sys.exit(0)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from importlib import resources
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import yaml
@@ -144,6 +144,20 @@ def _axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
     )
 
 
+class Kinematics(Protocol):
+    """What IK needs: forward kinematics, the geometric Jacobian and joint limits."""
+
+    @property
+    def lower_rad(self) -> FloatArray: ...
+
+    @property
+    def upper_rad(self) -> FloatArray: ...
+
+    def fk(self, q: ArrayLike) -> Pose: ...
+
+    def jacobian(self, q: ArrayLike) -> FloatArray: ...
+
+
 class Chain:
     """Kinematics of an :class:`ArmSpec` with a fixed tool ``T_flange_tool``.
 
@@ -157,6 +171,14 @@ class Chain:
         self.spec = spec
         self.T_flange_tool = T_flange_tool
         self.T_world_base = T_world_base if T_world_base is not None else Pose.identity()
+
+    @property
+    def lower_rad(self) -> FloatArray:
+        return self.spec.lower_rad
+
+    @property
+    def upper_rad(self) -> FloatArray:
+        return self.spec.upper_rad
 
     def _check_q(self, q: ArrayLike) -> FloatArray:
         a = np.asarray(q, dtype=np.float64).reshape(-1)
@@ -201,7 +223,7 @@ class IKResult(NamedTuple):
 
 
 def solve_ik(
-    chain: Chain,
+    chain: Kinematics,
     T_world_tool: Pose,
     q_seed: ArrayLike,
     *,
@@ -217,8 +239,10 @@ def solve_ik(
         damping: Levenberg damping [m or rad]; keeps steps bounded near singularities.
         max_step_rad: Largest joint change per iteration [rad].
     """
-    q = chain._check_q(q_seed).copy()
-    lo, hi = chain.spec.lower_rad, chain.spec.upper_rad
+    lo, hi = chain.lower_rad, chain.upper_rad
+    q = np.asarray(q_seed, dtype=np.float64).reshape(-1).copy()
+    if q.shape != lo.shape:
+        raise ValueError(f"q_seed: expected shape {lo.shape}, got {np.shape(q_seed)}")
     e = np.zeros(6)
     for it in range(1, max_iterations + 1):
         e = pose_error(T_world_tool, chain.fk(q))
@@ -226,8 +250,14 @@ def solve_ik(
             return IKResult(q, True, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), it)
         J = chain.jacobian(q)
         dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
+        # Bounded steps: an IK call far from its seed must not jump across configurations.
         scale = max(1.0, float(np.max(np.abs(dq))) / max_step_rad)
         q = np.clip(q + dq / scale, lo, hi)
     e = pose_error(T_world_tool, chain.fk(q))
-    ok = bool(np.linalg.norm(e[:3]) < tol_position_m * 10 and np.linalg.norm(e[3:]) < tol_rotation_rad * 10)
-    return IKResult(q, ok, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), max_iterations)
+    ok = bool(
+        np.linalg.norm(e[:3]) < tol_position_m * 10
+        and np.linalg.norm(e[3:]) < tol_rotation_rad * 10
+    )
+    return IKResult(
+        q, ok, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), max_iterations
+    )

@@ -7,6 +7,7 @@ conversions go through :class:`scipy.spatial.transform.Rotation`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +51,9 @@ class Pose:
     @staticmethod
     def from_position_quat_wxyz(position_m: ArrayLike, quat_wxyz: ArrayLike) -> Pose:
         q = _as_vec(quat_wxyz, 4, "quat_wxyz")
-        return Pose(np.asarray(position_m, float), Rotation.from_quat(q, scalar_first=True).as_matrix())
+        return Pose(
+            np.asarray(position_m, float), Rotation.from_quat(q, scalar_first=True).as_matrix()
+        )
 
     @staticmethod
     def from_position_rotvec(position_m: ArrayLike, rotvec_rad: ArrayLike) -> Pose:
@@ -79,7 +82,9 @@ class Pose:
         return r
 
     def __matmul__(self, other: Pose) -> Pose:
-        return Pose(self.rotation @ other.position_m + self.position_m, self.rotation @ other.rotation)
+        return Pose(
+            self.rotation @ other.position_m + self.position_m, self.rotation @ other.rotation
+        )
 
     def inverse(self) -> Pose:
         rt = self.rotation.T
@@ -95,6 +100,34 @@ class Pose:
         return bool(np.all(np.isfinite(self.position_m)) and np.all(np.isfinite(self.rotation)))
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a x b for 3-vectors; ``np.cross`` costs tens of microseconds per call in NumPy 2, too
+    much for the simulator's and the controller's per-cycle paths."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def rotation_log(R: FloatArray) -> FloatArray:
+    """Rotation vector (3,) [rad] of a rotation matrix.
+
+    Closed form (angle from the trace, axis from the skew part) for the common case; scipy's
+    robust conversion near pi, where the skew part vanishes. Written out because scipy's
+    ``Rotation.from_matrix`` costs ~100 us per call, too slow for IK inside the control loop.
+    """
+    cos_t = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    cos_t = min(1.0, max(-1.0, cos_t))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if cos_t > 0.99999:
+        # theta < 4.5e-3 rad: theta / sin(theta) = 1 + theta^2 / 6 to 1e-11.
+        return 0.5 * (1.0 + (1.0 - cos_t) / 3.0) * w
+    if cos_t > -0.999:
+        theta = math.acos(cos_t)
+        return (0.5 * theta / math.sin(theta)) * w
+    out: FloatArray = Rotation.from_matrix(R).as_rotvec()
+    return out
+
+
 def pose_error(T_a_target: Pose, T_a_current: Pose) -> FloatArray:
     """6-vector [dp (3) m, dtheta (3) rad] taking ``current`` to ``target``, both in frame a.
 
@@ -103,7 +136,7 @@ def pose_error(T_a_target: Pose, T_a_current: Pose) -> FloatArray:
     """
     dp = T_a_target.position_m - T_a_current.position_m
     dR = T_a_target.rotation @ T_a_current.rotation.T
-    return np.concatenate([dp, Rotation.from_matrix(dR).as_rotvec()])
+    return np.concatenate([dp, rotation_log(dR)])
 
 
 def integrate_twist(T_a_b: Pose, twist_a: ArrayLike, dt_s: float) -> Pose:

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vfal.spatial.pose import cross3
+
 WRENCH_CONVENTION = (
     "wrench_tool = [Fx, Fy, Fz, Tx, Ty, Tz] [N, N m]: exerted by the environment on the tool, "
     "in the tool frame (+z = insertion direction), torque about the tool centre point"
@@ -80,5 +82,5 @@ def shift_wrench_reference(wrench: ArrayLike, r_new_to_old_m: ArrayLike) -> NDAr
     w = np.asarray(wrench, dtype=np.float64)
     r = np.asarray(r_new_to_old_m, dtype=np.float64)
     out = w.copy()
-    out[3:] = w[3:] + np.cross(r, w[:3])
+    out[3:] = w[3:] + cross3(r, w[:3])
     return out

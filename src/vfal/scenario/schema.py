@@ -1,0 +1,328 @@
+"""The scenario schema: one YAML file describes one simulated cell and its randomisation.
+
+Every field has its unit in its name and a documented source (docs/scenarios.md). Values are
+validated at load: a bad value fails with a message naming the field, the value and what is
+allowed, before anything runs. World parameters are the same for every method: a method never
+reads or changes them.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Range(_Strict):
+    """A closed interval [low, high] from which a per-trial value is drawn uniformly."""
+
+    low: float
+    high: float
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Range:
+        if self.low > self.high:
+            raise ValueError(f"low ({self.low}) must not exceed high ({self.high})")
+        return self
+
+    @property
+    def mid(self) -> float:
+        return 0.5 * (self.low + self.high)
+
+
+def _range(low: float, high: float) -> Range:
+    return Range(low=low, high=high)
+
+
+class PhysicsConfig(_Strict):
+    timestep_s: Annotated[float, Field(gt=0, le=0.002)] = 0.001
+    """MuJoCo step [s]; 1 ms keeps peg-hole penetration below 0.05 mm (measured by the probe).
+    The control period and the F/T sample period must be multiples of it."""
+    contact_friction: Annotated[float, Field(ge=0, le=2)] = 0.3
+    """Coulomb friction nylon nut on steel/ABS panel (handbook range 0.2-0.4)."""
+
+
+class ArmControllerConfig(_Strict):
+    """Emulation of the industrial position controller behind a 125 Hz streaming interface."""
+
+    control_period_s: Annotated[float, Field(gt=0, le=0.1)] = 0.008
+    """Command period [s]: FANUC Stream Motion runs at 125 Hz (crx10ia_l.yaml cycle_s)."""
+    response_time_s: Annotated[float, Field(gt=0, le=2.0)] = 0.2
+    """Lag time [s] of the controller's critically damped reference filter: a target moving at
+    v is followed v * response_time_s behind when no terminal velocity is given. Chosen so the
+    stock loop (vision latency + this lag) lags the 1D base by 10-20 mm as the paper measured
+    ("a 1-2 cm mismatch"); checked by `vfal sim probe` (tracking_lag_mm)."""
+    servo_bandwidth_rad_s: Annotated[float, Field(gt=0, le=1000)] = 60.0
+    """Natural frequency of the joint position servo [rad/s] (about 10 Hz, a typical industrial
+    position loop); critically damped."""
+    velocity_scale: Annotated[float, Field(gt=0, le=1)] = 1.0
+    """Fraction of the YAML joint velocity, acceleration and jerk limits the controller uses."""
+
+
+class SensorConfig(_Strict):
+    """The wrist F/T sensor (FANUC FS-15iA)."""
+
+    rate_hz: Annotated[float, Field(gt=0, le=1000)] = 250.0
+    """Native sample rate [Hz] (paper: 250 Hz sensor averaged to 125 Hz)."""
+    delay_s: Annotated[float, Field(ge=0, le=0.1)] = 0.004
+    """Transport delay of each sample [s] (one sample period)."""
+    force_noise_n: NonNegFloat = 0.15
+    """Per-axis white noise std [N]; FS-15iA resolution is of order 0.1 N (datasheet class)."""
+    torque_noise_nm: NonNegFloat = 0.005
+    """Per-axis white noise std [N m]."""
+    bias_force_n: Range = _range(-1.0, 1.0)
+    """Per-trial per-axis bias before zeroing [N]."""
+    bias_torque_nm: Range = _range(-0.05, 0.05)
+    """Per-trial per-axis bias before zeroing [N m]."""
+
+
+class GripperConfig(_Strict):
+    """The compliant TPU gripper: a 6-DoF spring-damper between the sensor and the nut."""
+
+    lateral_stiffness_n_m: PositiveFloat = 2000.0
+    """[N/m]; a soft TPU bowl visibly deforms under a few newtons (paper Fig. 3)."""
+    axial_stiffness_n_m: PositiveFloat = 20000.0
+    """[N/m]; the bowl is much stiffer along the insertion axis."""
+    rotational_stiffness_nm_rad: PositiveFloat = 2.0
+    """[N m/rad] about the lateral axes and the insertion axis."""
+    damping_ratio: Annotated[float, Field(gt=0, le=2)] = 0.5
+    """Damping ratio of each spring axis. TPU is viscoelastic (loss factor ~0.1-0.3) and the
+    nut rubs in the bowl's undercut; 0.5 is a plausible lumped value, and matches the paper's
+    force graph, whose fin peaks show no ringing."""
+    held_mass_kg: PositiveFloat = 0.03
+    """Moving mass on the spring: the nut and the compliant part of the bowl [kg]."""
+    eject_lateral_force_n: PositiveFloat = 12.0
+    """Lateral spring force beyond which the nut pops out of the bowl [N] (trial: 'ejected')."""
+    length_m: PositiveFloat = 0.12
+    """Flange to nut tip along the tool axis [m]: sensor (0.045) + bowl and nut."""
+
+
+NutKind = Literal["cylinder", "cross_fin"]
+
+
+# Defaults per nut kind, applied under the values a scenario gives. The cross-fin nut has
+# fewer, smaller fins and lets go more easily than the cylinder nut (paper: "smaller fins and
+# is therefore easier to disengage").
+NUT_PRESETS: dict[str, dict[str, object]] = {
+    "cylinder": {},
+    "cross_fin": {
+        "fins": 6,
+        "fin_pitch_mm": 2.0,
+        "fin_radius_mm": 4.1,
+        "fin_peak_force_n": {"low": 4.0, "high": 8.0},
+        "fin_friction_force_n": {"low": 0.5, "high": 1.0},
+        "fin_fold_margin_mm": {"low": 0.2, "high": 0.3},
+        "retention_force_n": {"low": 6.0, "high": 10.0},
+        "lateral_release_force_n": 15.0,
+    },
+}
+
+
+class NutConfig(_Strict):
+    """A Christmas-tree pushnut: core, fins, tip and head. Ranges are drawn per trial."""
+
+    kind: NutKind = "cylinder"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset(cls, data: object) -> object:
+        if isinstance(data, dict):
+            kind = data.get("kind", "cylinder")
+            if isinstance(kind, str) and kind in NUT_PRESETS:
+                return {**NUT_PRESETS[kind], **data}
+        return data
+
+    fins: Annotated[int, Field(ge=1, le=20)] = 8
+    """Number of fins; each gives one axial force peak (paper: 8 for the cylinder nut)."""
+    fin_pitch_mm: PositiveFloat = 1.8
+    core_radius_mm: PositiveFloat = 3.2
+    fin_radius_mm: PositiveFloat = 4.5
+    """Outer radius of a fin [mm]; interference with the hole drives the peaks."""
+    fin_cone_length_mm: PositiveFloat = 1.2
+    tip_length_mm: PositiveFloat = 3.0
+    """Finless conical lead-in below the first fin [mm]."""
+    tip_radius_mm: PositiveFloat = 1.0
+    fin_peak_force_n: Range = _range(8.0, 14.0)
+    """Axial force at a fin's widest point passing the hole's edge, aligned [N]."""
+    fin_friction_force_n: Range = _range(1.0, 2.0)
+    """Axial drag of a fin sliding through the bore [N]."""
+    fin_fold_margin_mm: Range = _range(0.25, 0.35)
+    """Extra lateral offset of the nut axis the fins absorb before one folds and jams [mm]."""
+    jam_stiffness_n_mm: PositiveFloat = 30.0
+    """Axial stiffness of a jammed fin [N/mm]."""
+    retention_force_n: Range = _range(20.0, 30.0)
+    """Pull-back force that makes a fin that passed the panel pop back out [N]."""
+    lateral_release_force_n: PositiveFloat = 40.0
+    """Lateral load at which a passed fin's retention falls to zero [N]."""
+    head_half_size_mm: PositiveFloat = 6.0
+
+
+class HoleConfig(_Strict):
+    """The hole in a thin panel on the base."""
+
+    radial_clearance_mm: Annotated[float, Field(gt=0, le=2)] = 0.3
+    """Core-to-bore clearance [mm]; sets the hole radius as core_radius + clearance."""
+    chamfer_mm: NonNegFloat = 0.8
+    panel_thickness_mm: PositiveFloat = 2.0
+    ring_segments: Annotated[int, Field(ge=8, le=64)] = 24
+
+
+BaseKind = Literal["fixed", "cable_1d", "motor_3d", "human_2d"]
+
+
+class CableConfig(_Strict):
+    """1D base on a linear track, pulled through an elastic cable."""
+
+    speed_mm_s: NonNegFloat = 40.0
+    axis_world: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    cable_stiffness_n_m: PositiveFloat = 600.0
+    """Elastic drive cord [N/m]: a 3 N load stretches it 5 mm."""
+    cable_damping_n_s_m: NonNegFloat = 15.0
+    track_friction_n: NonNegFloat = 1.5
+    """Coulomb friction of the carriage on its track [N]."""
+    track_viscous_n_s_m: NonNegFloat = 5.0
+    carriage_mass_kg: PositiveFloat = 1.2
+    speed_jitter: Annotated[float, Field(ge=0, le=1)] = 0.1
+    """Relative per-trial variation of the drive speed."""
+
+
+class Segment(_Strict):
+    """One leg of a piecewise-linear trajectory."""
+
+    velocity_mm_s: tuple[float, float, float]
+    duration_s: PositiveFloat
+
+
+class MotorConfig(_Strict):
+    """3D motorised slider on a preprogrammed piecewise-linear trajectory."""
+
+    segments: tuple[Segment, ...] = (
+        Segment(velocity_mm_s=(20.0, 10.0, 0.0), duration_s=3.0),
+        Segment(velocity_mm_s=(-15.0, 15.0, 3.0), duration_s=3.0),
+        Segment(velocity_mm_s=(10.0, -20.0, -3.0), duration_s=3.0),
+    )
+    acceleration_mm_s2: PositiveFloat = 200.0
+    """Stage acceleration at direction changes [mm/s^2]."""
+    stiffness_n_m: PositiveFloat = 200000.0
+    """Servo stiffness of a lead-screw stage [N/m]: stiff, as the paper says."""
+    carriage_mass_kg: PositiveFloat = 2.0
+    speed_scale: Range = _range(0.8, 1.2)
+    """Per-trial scale of all segment velocities."""
+    start_phase_s: Range = _range(0.0, 3.0)
+    """Per-trial time offset into the trajectory [s]."""
+
+
+class HumanConfig(_Strict):
+    """2D base pushed by hand: smooth random velocity (Ornstein-Uhlenbeck)."""
+
+    speed_rms_mm_s: NonNegFloat = 20.0
+    correlation_time_s: PositiveFloat = 1.0
+    stiffness_n_m: PositiveFloat = 3000.0
+    """Arm-and-hand impedance holding the base [N/m]."""
+    carriage_mass_kg: PositiveFloat = 1.5
+    max_excursion_mm: PositiveFloat = 80.0
+
+
+class BaseConfig(_Strict):
+    kind: BaseKind = "fixed"
+    hole_position_m: tuple[float, float, float] = (0.62, 0.0, 0.10)
+    """Hole entry centre in the robot base frame at t = 0 [m]."""
+    cable: CableConfig = CableConfig()
+    motor: MotorConfig = MotorConfig()
+    human: HumanConfig = HumanConfig()
+    start_offset_mm: Range = _range(-5.0, 5.0)
+    """Per-trial offset of the base's start position along each moving axis [mm]."""
+
+
+class CameraConfig(_Strict):
+    width_px: Annotated[int, Field(ge=16, le=4096)] = 320
+    height_px: Annotated[int, Field(ge=16, le=4096)] = 240
+    fovy_deg: Annotated[float, Field(gt=1, lt=179)] = 58.0
+    """Vertical field of view [deg] (RealSense D435 depth: 58 deg)."""
+    position_m: tuple[float, float, float] = (0.62, -0.55, 0.45)
+    look_at_m: tuple[float, float, float] = (0.62, 0.0, 0.10)
+    rate_hz: Annotated[float, Field(gt=0, le=120)] = 20.0
+    """Vision rate (paper: 20 Hz)."""
+    depth_noise_m: NonNegFloat = 0.0005
+    """Depth noise std at 0.5 m [m]; grows with range squared (stereo model)."""
+
+
+class VisionConfig(_Strict):
+    latency_s: Annotated[float, Field(ge=0, le=1)] = 0.08
+    """Capture-to-availability latency of a pose estimate [s]: FoundationPose tracks at about
+    32 Hz on an RTX 3090 (31 ms), plus transfer and segmentation."""
+    position_noise_mm: NonNegFloat = 0.7
+    rotation_noise_deg: NonNegFloat = 0.3
+    dropout_probability: Annotated[float, Field(ge=0, le=1)] = 0.02
+
+
+class OcclusionEvent(_Strict):
+    start_s: NonNegFloat
+    duration_s: PositiveFloat
+
+
+class TrialConfig(_Strict):
+    max_duration_s: PositiveFloat = 20.0
+    approach_height_mm: PositiveFloat = 30.0
+    """Start height of the nut tip above the hole [mm]."""
+    start_lateral_error_mm: Range = _range(0.0, 0.0)
+    """Per-trial lateral start error radius [mm] for scripted probes."""
+
+
+class Scenario(_Strict):
+    """One simulated cell. See docs/scenarios.md for every field's unit, meaning and source."""
+
+    name: str
+    description: str = ""
+    seed: Annotated[int, Field(ge=0)] = 0
+    physics: PhysicsConfig = PhysicsConfig()
+    controller: ArmControllerConfig = ArmControllerConfig()
+    sensor: SensorConfig = SensorConfig()
+    gripper: GripperConfig = GripperConfig()
+    nut: NutConfig = NutConfig()
+    hole: HoleConfig = HoleConfig()
+    base: BaseConfig = BaseConfig()
+    camera: CameraConfig = CameraConfig()
+    vision: VisionConfig = VisionConfig()
+    occlusions: tuple[OcclusionEvent, ...] = ()
+    trial: TrialConfig = TrialConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        dt = self.physics.timestep_s
+        period = self.controller.control_period_s
+        sample = 1.0 / self.sensor.rate_hz
+        for name, value in (
+            ("controller.control_period_s", period),
+            ("1 / sensor.rate_hz", sample),
+        ):
+            ratio = value / dt
+            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                raise ValueError(
+                    f"{name} ({value}) must be a whole multiple of physics.timestep_s ({dt})"
+                )
+        ratio = period / sample
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(
+                f"controller.control_period_s ({period}) must be a whole multiple of the F/T "
+                f"sample period 1 / sensor.rate_hz ({sample})"
+            )
+        if self.nut.fin_radius_mm <= self.nut.core_radius_mm + self.hole.radial_clearance_mm:
+            raise ValueError(
+                f"nut.fin_radius_mm ({self.nut.fin_radius_mm}) must exceed the hole radius "
+                f"core_radius_mm + radial_clearance_mm "
+                f"({self.nut.core_radius_mm + self.hole.radial_clearance_mm}) or no fin engages"
+            )
+        if self.nut.tip_radius_mm >= self.nut.core_radius_mm:
+            raise ValueError(
+                f"nut.tip_radius_mm ({self.nut.tip_radius_mm}) must be below core_radius_mm "
+                f"({self.nut.core_radius_mm})"
+            )
+        return self

@@ -1,0 +1,598 @@
+"""The simulated insertion cell: MuJoCo physics behind the project's interfaces.
+
+:class:`SimCell` owns the model and the data. It is the runtime's :class:`~vfal.interfaces.Clock`
+(``sleep_until`` advances the physics), and hands out the arm (:class:`SimRobot`, a
+:class:`~vfal.interfaces.RobotMotion`), the wrist sensor (:class:`SimWrenchSensor`, a
+:class:`~vfal.interfaces.WrenchSource`) and the camera (:class:`~vfal.sim.camera.SimCamera`).
+Ground truth that only a simulator knows (the hole's pose and velocity, fins outside, seating,
+ejection, penetration) is on the cell itself, for probes and metrics, never for controllers.
+
+Rates: MuJoCo steps at ``physics.timestep_s`` (1 ms). Once per control period (8 ms) the cell
+applies the latest command, advances the controller's reference and the base's setpoint (both
+then interpolated natively by integrator actuators) and re-linearises the fin model, which
+MuJoCo applies at every step (affine actuators between the nut tip and the hole); the F/T
+sensor is sampled at its own rate (250 Hz, twice per period). No Python runs per physics step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import cv2
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vfal.interfaces import ToolState
+from vfal.kinematics import load_crx10ia_l, solve_ik
+from vfal.kinematics.chain import ArmSpec
+from vfal.scenario import Scenario
+from vfal.sim.base_motion import BaseDrive
+from vfal.sim.mjcf import MM, build_mjcf
+from vfal.sim.position_controller import ReferenceFilter
+from vfal.sim.pushnut import FinForce, Pushnut, draw_nut_params
+from vfal.spatial import Pose, Wrench, cross3
+
+FloatArray = NDArray[np.float64]
+GRAVITY_M_S2 = 9.81
+# Seed for the home IK: elbow up, wrist down over the base (found by a seed sweep; any
+# converged solution of this branch works).
+HOME_SEED_RAD = np.array([0.0, 0.3, -0.5, 0.0, -1.2, 0.0])
+
+
+def tag_texture_png(tag_id: int = 0, pixels: int = 200) -> bytes:
+    """A tag36h11 marker with a white quiet zone, as PNG bytes (OpenCV's AprilTag dictionary)."""
+    d36 = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+    img = cv2.aruco.generateImageMarker(d36, tag_id, pixels, borderBits=1)
+    pad = pixels // 8
+    img = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_GRAY2RGB))
+    if not ok:
+        raise RuntimeError("could not encode the AprilTag texture")
+    return bytes(buf.tobytes())
+
+
+class MujocoKinematics:
+    """FK and Jacobian of the tool site from MuJoCo, on a scratch MjData (C speed)."""
+
+    def __init__(self, model: mujoco.MjModel, site: str, arm: ArmSpec):
+        self.m = model
+        self.d = mujoco.MjData(model)
+        self.sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+        self._lo = arm.lower_rad
+        self._hi = arm.upper_rad
+        self._jp = np.zeros((3, model.nv))
+        self._jr = np.zeros((3, model.nv))
+
+    @property
+    def lower_rad(self) -> FloatArray:
+        return self._lo
+
+    @property
+    def upper_rad(self) -> FloatArray:
+        return self._hi
+
+    def _set(self, q: ArrayLike) -> None:
+        self.d.qpos[:6] = q
+        mujoco.mj_kinematics(self.m, self.d)
+
+    def fk(self, q: ArrayLike) -> Pose:
+        self._set(q)
+        return Pose(
+            self.d.site_xpos[self.sid].copy(), self.d.site_xmat[self.sid].reshape(3, 3).copy()
+        )
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        self._set(q)
+        mujoco.mj_comPos(self.m, self.d)
+        mujoco.mj_jacSite(self.m, self.d, self._jp, self._jr, self.sid)
+        return np.vstack([self._jp[:, :6], self._jr[:, :6]])
+
+
+@dataclass
+class TrialTruth:
+    """What the simulator knows of the insertion, for probes and metrics."""
+
+    depth_m: float
+    offset_m: float
+    fins_outside: int
+    seated: bool
+    jammed: bool
+    ejected: bool
+    disengagements: int
+    max_penetration_m: float
+
+
+class SimCell:
+    """The cell of one scenario. ``reset(seed)`` starts a trial; the same seed gives the same
+    trajectory.
+
+    Args:
+        scenario: The cell's description.
+        seed: Trial seed (defaults to the scenario's).
+    """
+
+    def __init__(self, scenario: Scenario, seed: int | None = None):
+        self.scenario = scenario
+        self.arm = load_crx10ia_l()
+        xml, self.geometry = build_mjcf(scenario, self.arm)
+        self.model = mujoco.MjModel.from_xml_string(xml, {"tag36h11_0.png": tag_texture_png()})
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._ids(m)
+        ph = scenario.physics
+        self.dt_s = ph.timestep_s
+        self.inner_s = scenario.controller.control_period_s
+        self.n_samples = round(self.inner_s * scenario.sensor.rate_hz)
+        self.n_substeps = round(self.inner_s / self.n_samples / ph.timestep_s)
+        self.kin = MujocoKinematics(m, "tcp", self.arm)
+        ctrl = scenario.controller
+        scale = ctrl.velocity_scale
+        self.reference = ReferenceFilter(
+            self.kin,
+            ctrl.response_time_s,
+            self.arm.velocity_rad_s * scale,
+            self.arm.acceleration_rad_s2 * scale,
+            self.arm.jerk_rad_s3 * scale,
+            self.arm.tcp_speed_cap_m_s,
+            HOME_SEED_RAD,
+        )
+        self.robot = SimRobot(self)
+        self.ft = SimWrenchSensor(self)
+        self._camera: object | None = None
+        self.reset(scenario.seed if seed is None else seed)
+
+    # -- construction helpers -------------------------------------------------------------
+    def _ids(self, m: mujoco.MjModel) -> None:
+        def aid(name: str) -> int:
+            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name))
+
+        def sid(name: str) -> int:
+            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name))
+
+        names = [j.name for j in self.arm.joints]
+        self.a_servo_p = np.array([aid(f"servo_p_{n}") for n in names])
+        self.a_servo_v = np.array([aid(f"servo_v_{n}") for n in names])
+        self.a_fin = np.array([aid("fin_z"), aid("fin_x"), aid("fin_y")])
+        n_base = len(self.geometry.base_joint_axes)
+        self.a_base_p = np.array([aid(f"base_drive_p_{i}") for i in range(n_base)], dtype=int)
+        self.a_base_v = np.array([aid(f"base_drive_v_{i}") for i in range(n_base)], dtype=int)
+        self.s_tcp, self.s_ft, self.s_tip, self.s_hole = (
+            sid(n) for n in ("tcp", "ft_site", "nut_tip", "hole")
+        )
+        self.grip_qadr = np.array(
+            [
+                m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"grip_{a}")]
+                for a in ("x", "y", "z", "rx", "ry", "rz")
+            ]
+        )
+        self.base_qadr = np.array(
+            [
+                m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"base_{i}")]
+                for i in range(n_base)
+            ],
+            dtype=int,
+        )
+        self.base_dofadr = np.array(
+            [
+                m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"base_{i}")]
+                for i in range(n_base)
+            ],
+            dtype=int,
+        )
+        self.base_axes = np.array(self.geometry.base_joint_axes, float).reshape(n_base, 3)
+        self.b_nut = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "nut"))
+        self.b_base = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base"))
+        self.b_mount = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "tool_mount"))
+        self._set_servo_gains(m)
+        self._act_servo = self._act_index(self.a_servo_p)
+        # Servo actuators are declared first and in joint order: slices index them cheaply.
+        assert list(self.a_servo_p) == list(range(6)) and list(self.a_servo_v) == list(range(6, 12))
+        self._servo_p, self._servo_v = slice(0, 6), slice(6, 12)
+        self._act_base = self._act_index(self.a_base_p)
+        gx = int(self.grip_qadr[0])
+        self._grip_xy = slice(gx, gx + 2)  # grip_x and grip_y are consecutive joints
+        # The fins cannot touch the panel while the tip is above this depth [m].
+        self._fin_reach_m = (
+            float(self.geometry.fin_offsets_m[0] - self.scenario.nut.fin_cone_length_mm * MM) - 1e-3
+        )
+        self._fins_idle = False
+
+    def _set_servo_gains(self, m: mujoco.MjModel) -> None:
+        """PD gains per joint from the joint-space inertia at home: kp = w^2 M_ii, kv = 2 w M_ii."""
+        d = mujoco.MjData(m)
+        d.qpos[:6] = HOME_SEED_RAD
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        w = self.scenario.controller.servo_bandwidth_rad_s
+        Mii = np.diag(M)[:6]
+        kp = w * w * Mii
+        kv = 2.0 * w * Mii
+        for i in range(6):
+            ap, av = self.a_servo_p[i], self.a_servo_v[i]
+            m.actuator_gainprm[ap, 0] = kp[i]
+            m.actuator_biasprm[ap, :3] = (0.0, -kp[i], 0.0)
+            m.actuator_gainprm[av, 0] = kv[i]
+            m.actuator_biasprm[av, :3] = (0.0, 0.0, -kv[i])
+
+    # -- trial -----------------------------------------------------------------------------
+    def reset(self, seed: int) -> None:
+        """Starts a trial: draws the nut, sensor bias and base motion from ``seed`` and puts
+        the nut tip ``trial.approach_height_mm`` above the hole, aligned."""
+        scn = self.scenario
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        self.rng_sensor = np.random.default_rng(rng.integers(2**63))
+        rng_nut = np.random.default_rng(rng.integers(2**63))
+        rng_base = np.random.default_rng(rng.integers(2**63))
+        self.rng_vision = np.random.default_rng(rng.integers(2**63))
+        nut, hole = scn.nut, scn.hole
+        geo = self.geometry
+        self.pushnut = Pushnut(
+            draw_nut_params(
+                rng_nut,
+                fin_offsets_m=geo.fin_offsets_m,
+                cone_length_m=nut.fin_cone_length_mm * MM,
+                core_radius_m=nut.core_radius_mm * MM,
+                fin_radius_m=nut.fin_radius_mm * MM,
+                hole_radius_m=geo.hole_radius_m,
+                panel_thickness_m=hole.panel_thickness_mm * MM,
+                peak_force_n=(nut.fin_peak_force_n.low, nut.fin_peak_force_n.high),
+                friction_force_n=(nut.fin_friction_force_n.low, nut.fin_friction_force_n.high),
+                fold_margin_m=(nut.fin_fold_margin_mm.low * MM, nut.fin_fold_margin_mm.high * MM),
+                retention_force_n=(nut.retention_force_n.low, nut.retention_force_n.high),
+                jam_stiffness_n_m=nut.jam_stiffness_n_mm / MM,
+                lateral_release_force_n=nut.lateral_release_force_n,
+                head_depth_m=geo.head_depth_m,
+            )
+        )
+        self.drive = BaseDrive(scn.base, len(self.a_base_p), rng_base)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self.base_qadr] = self.drive.start_m
+        d.act[self._act_index(self.a_base_p)] = self.drive.start_m
+        mujoco.mj_kinematics(m, d)
+        T_start = self.hole_pose() @ Pose(
+            np.array([0.0, 0.0, -scn.trial.approach_height_mm * MM]), np.eye(3)
+        )
+        res = solve_ik(self.kin, T_start, HOME_SEED_RAD, max_iterations=200)
+        if not res.converged:
+            raise RuntimeError(
+                f"start pose unreachable for scenario '{scn.name}' "
+                f"(IK error {res.position_error_m} m)"
+            )
+        d.qpos[:6] = res.q
+        d.act[self._act_index(self.a_servo_p)] = res.q
+        self.reference.reset(res.q)
+        self.robot._reset(T_start)
+        mujoco.mj_forward(m, d)
+        self._steps = 0
+        self.ejected = False
+        self.jammed = False
+        self.max_penetration_m = 0.0
+        self._fin = FinForce(0.0, 0.0, 0.0, 0.0, False)
+        self._fins_idle = False
+        self.ft._reset(rng)
+        self._payload_terms()
+        self._settle()
+
+    def _act_index(self, actuators: NDArray[np.int_]) -> NDArray[np.int_]:
+        return np.asarray(self.model.actuator_actadr[actuators], dtype=int)
+
+    def _settle(self) -> None:
+        """Lets the held nut come to rest on its spring, then zeros the sensor (as done on a
+        real cell before each insertion) and restarts the clock at 0."""
+        for _ in range(round(0.2 / self.inner_s)):
+            self._tick()
+        self.ft.zero()
+        self.ft._pending.clear()
+        self._steps = 0
+
+    # -- clock -----------------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """Simulated time [s], counted in whole physics steps (no drift from summing floats)."""
+        return self._steps * self.dt_s
+
+    def now_s(self) -> float:
+        return self.time_s
+
+    def sleep_until(self, t_s: float) -> None:
+        """Advances the physics to ``t_s`` in inner periods."""
+        if not np.isfinite(t_s):
+            raise ValueError(f"sleep_until: t_s must be finite, got {t_s}")
+        while self.time_s + 0.5 * self.inner_s <= t_s:
+            self._tick()
+
+    # -- the inner update ------------------------------------------------------------------
+    def _tick(self) -> None:
+        m, d = self.model, self.data
+        h = self.inner_s
+        # Base drive: the velocity that carries the integrated setpoint to the generator's.
+        if self.a_base_p.size:
+            sp = self.drive.advance(h)
+            v_base = (sp - d.act[self._act_base]) / h
+            d.ctrl[self.a_base_p] = v_base
+            d.ctrl[self.a_base_v] = v_base
+        # Servo reference: integrate the filter, then command the velocity that carries the
+        # integrator state exactly to the new reference by the end of this period.
+        self.robot._apply_pending()
+        self.reference.advance(h)
+        act = d.act[self._act_servo]
+        v_cmd = (self.reference.q - act) / h
+        d.ctrl[self._servo_p] = v_cmd
+        d.ctrl[self._servo_v] = v_cmd
+        # Fin model, linearised about the present state.
+        self._update_fins()
+        self._payload_terms()
+        for _ in range(self.n_samples):
+            mujoco.mj_step(m, d, nstep=self.n_substeps)
+            self._steps += self.n_substeps
+            if d.ncon:
+                pen = -float(np.min(d.contact.dist[: d.ncon]))
+                if pen > self.max_penetration_m:
+                    self.max_penetration_m = pen
+            self.ft._sample()
+        self._check_ejection()
+
+    def _hole_frame_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Nut tip position and velocity, and the nut axis, in the hole frame."""
+        d = self.data
+        R_h = d.site_xmat[self.s_hole].reshape(3, 3)
+        p = R_h.T @ (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole])
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.s_tip, vel, 0)
+        v_tip = vel[3:]
+        v_base = self.base_velocity()
+        v = R_h.T @ (v_tip - v_base)
+        axis = R_h.T @ d.site_xmat[self.s_tip].reshape(3, 3)[:, 2]
+        return p, v, axis
+
+    def _tip_depth_m(self) -> float:
+        d = self.data
+        R_h = d.site_xmat[self.s_hole].reshape(3, 3)
+        return float(R_h[:, 2] @ (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole]))
+
+    def _update_fins(self) -> None:
+        if not self.pushnut.state.through.any() and self._tip_depth_m() < self._fin_reach_m:
+            # Fast path: no fin can touch the panel; the fin actuators apply nothing.
+            if not self._fins_idle:
+                self.model.actuator_biasprm[self.a_fin, :3] = 0.0
+                self._fin = FinForce(0.0, 0.0, 0.0, 0.0, False)
+                self.jammed = False
+                self._fins_idle = True
+            return
+        self._fins_idle = False
+        p, v, axis = self._hole_frame_state()
+        depth = float(p[2])
+        # Axis crossing of the panel's top plane: the offset the fins see.
+        if axis[2] > 0.2:
+            cross = p - axis * (depth / axis[2])
+        else:
+            cross = p
+        offset = float(np.hypot(cross[0], cross[1]))
+        fin = self.pushnut.evaluate(depth, float(v[2]), offset, self.lateral_spring_force_n())
+        self._fin = fin
+        self.jammed = fin.jammed
+        m = self.model
+        az, ax, ay = self.a_fin
+        # force = b0 + b1 * length + b2 * velocity, exact at the present state.
+        m.actuator_biasprm[az, 0] = (
+            fin.force_n - fin.stiffness_n_m * depth - fin.damping_n_s_m * float(v[2])
+        )
+        m.actuator_biasprm[az, 1] = fin.stiffness_n_m
+        m.actuator_biasprm[az, 2] = fin.damping_n_s_m
+        k_lat = fin.lateral_stiffness_n_m
+        # Centring acts about the axis crossing; express it about the tip's offset.
+        for a, c, pc in ((ax, cross[0], p[0]), (ay, cross[1], p[1])):
+            m.actuator_biasprm[a, 0] = -k_lat * (c - pc)
+            m.actuator_biasprm[a, 1] = -k_lat
+            m.actuator_biasprm[a, 2] = 0.0
+
+    def lateral_spring_force_n(self) -> float:
+        """Lateral force of the compliant gripper on the nut [N]."""
+        x, y = self.data.qpos[self._grip_xy]
+        return self.scenario.gripper.lateral_stiffness_n_m * math.hypot(x, y)
+
+    def _check_ejection(self) -> None:
+        if (
+            not self.ejected
+            and self.lateral_spring_force_n() > self.scenario.gripper.eject_lateral_force_n
+        ):
+            self.ejected = True
+
+    # -- ground truth ----------------------------------------------------------------------
+    def hole_pose(self) -> Pose:
+        """True pose of the hole frame in the robot base (= world) frame."""
+        d = self.data
+        return Pose(d.site_xpos[self.s_hole].copy(), d.site_xmat[self.s_hole].reshape(3, 3).copy())
+
+    def base_velocity(self) -> FloatArray:
+        """True linear velocity of the base [m/s] (world frame)."""
+        if not self.base_dofadr.size:
+            return np.zeros(3)
+        out: FloatArray = self.base_axes.T @ self.data.qvel[self.base_dofadr]
+        return out
+
+    def truth(self) -> TrialTruth:
+        p, _, axis = self._hole_frame_state()
+        depth = float(p[2])
+        cross = p - axis * (depth / axis[2]) if axis[2] > 0.2 else p
+        return TrialTruth(
+            depth_m=depth,
+            offset_m=float(np.hypot(cross[0], cross[1])),
+            fins_outside=self.pushnut.fins_outside(),
+            seated=self.pushnut.seated(depth),
+            jammed=self.jammed,
+            ejected=self.ejected,
+            disengagements=self.pushnut.disengagements,
+            max_penetration_m=self.max_penetration_m,
+        )
+
+    def _payload_terms(self) -> FloatArray:
+        """The payload's weight in the sensor site frame as a wrench about the site (6,).
+
+        Refreshed once per control period: within 8 ms the tool turns by well under a
+        milliradian, which moves this by a few millinewtons, far below the sensor's noise.
+        """
+        d = self.data
+        R_ft = d.site_xmat[self.s_ft].reshape(3, 3)
+        mass = self.model.body_subtreemass[self.b_mount]
+        weight_site = R_ft.T @ np.array([0.0, 0.0, -mass * GRAVITY_M_S2])
+        com_site = R_ft.T @ (d.subtree_com[self.b_mount] - d.site_xpos[self.s_ft])
+        self._payload = np.concatenate([weight_site, cross3(com_site, weight_site)])
+        # Fin actuator axes (hole z, x, y) in the site frame, for the fin-force correction.
+        R_h = d.site_xmat[self.s_hole].reshape(3, 3)
+        self._R_site_fin = R_ft.T @ R_h[:, [2, 0, 1]]
+        return self._payload
+
+    def true_wrench_tool(self) -> FloatArray:
+        """The wrench of the environment on the tool at this instant, in the project's
+        convention (vfal.spatial.wrench), before sensor bias, noise and delay.
+
+        MuJoCo's force/torque sensors at the sensor site report the wrench the parent (the
+        flange side) exerts on the child subtree (sensor tool plate, bowl, nut), in the site
+        frame (checked with a known external force in tests/sim/test_ft_sensor.py). In static
+        equilibrium F_parent + F_env + m g = 0, so F_env = -F_parent - m g: the reading with the
+        payload's weight removed (payload compensation, as the FS-15iA's payload setting does).
+        Inertial forces of the payload stay in, as on a real sensor.
+        """
+        d = self.data
+        w = -d.sensordata[0:6] - self._payload
+        # The fin model's force acts between nut and base through actuator transmissions,
+        # which MuJoCo applies as joint torques: motion is exactly that of an external force
+        # at the nut tip, but MuJoCo's sensor (from the tree's body forces) does not see it.
+        # Add it as the external force it is (checked in tests/sim/test_ft_sensor.py).
+        if not self._fins_idle:
+            f_fin = self._R_site_fin @ d.actuator_force[self.a_fin]
+            R_ft = d.site_xmat[self.s_ft].reshape(3, 3)
+            r_tip = R_ft.T @ (d.site_xpos[self.s_tip] - d.site_xpos[self.s_ft])
+            w[:3] += f_fin
+            w[3:] += cross3(r_tip, f_fin)
+        # The tool frame is the site frame moved L = nut_offset_m along +z; the torque about
+        # the tool centre point is tau + r x F with r = (0, 0, -L) from the TCP to the site.
+        L = self.geometry.nut_offset_m
+        w[3] += L * w[1]
+        w[4] -= L * w[0]
+        return w
+
+    def camera(self) -> object:
+        """The RGB-D camera (created on first use; rendering needs MUJOCO_GL=egl headless)."""
+        if self._camera is None:
+            from vfal.sim.camera import SimCamera
+
+            self._camera = SimCamera(self)
+        return self._camera
+
+
+class SimRobot:
+    """The simulated arm as a :class:`~vfal.interfaces.RobotMotion`."""
+
+    def __init__(self, cell: SimCell):
+        self._cell = cell
+        self._pending: tuple[Pose, FloatArray] | None = None
+        self.rejected_commands = 0
+
+    @property
+    def control_period_s(self) -> float:
+        return self._cell.scenario.controller.control_period_s
+
+    def _reset(self, T: Pose) -> None:
+        self._pending = None
+        self.rejected_commands = 0
+        self.last_target = T
+
+    def command(self, T_base_tool_target: Pose, twist_base_tool_terminal: FloatArray) -> None:
+        tw = np.asarray(twist_base_tool_terminal, dtype=np.float64).reshape(-1)
+        if tw.shape != (6,):
+            raise ValueError(
+                "twist_base_tool_terminal: expected shape (6,), "
+                f"got {np.shape(twist_base_tool_terminal)}"
+            )
+        if not T_base_tool_target.is_finite() or not np.all(np.isfinite(tw)):
+            raise ValueError("command: non-finite target pose or twist refused")
+        self._pending = (T_base_tool_target, tw)
+
+    def _apply_pending(self) -> None:
+        if self._pending is None:
+            return
+        T, tw = self._pending
+        self._pending = None
+        if self._cell.reference.set_target(T, tw):
+            self.last_target = T
+        else:
+            self.rejected_commands += 1
+
+    def tool_state(self) -> ToolState:
+        c = self._cell
+        d = c.data
+        T = Pose(d.site_xpos[c.s_tcp].copy(), d.site_xmat[c.s_tcp].reshape(3, 3).copy())
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(c.model, d, mujoco.mjtObj.mjOBJ_SITE, c.s_tcp, vel, 0)
+        return ToolState(c.time_s, T, np.concatenate([vel[3:], vel[:3]]))
+
+    def joint_positions(self) -> FloatArray:
+        out: FloatArray = self._cell.data.qpos[:6].copy()
+        return out
+
+
+class SimWrenchSensor:
+    """The FS-15iA as a :class:`~vfal.interfaces.WrenchSource`: samples at its rate, adds bias
+    and noise, delivers after its delay."""
+
+    def __init__(self, cell: SimCell):
+        self._cell = cell
+        cfg = cell.scenario.sensor
+        self.cfg = cfg
+        self._pending: deque[tuple[float, Wrench]] = deque()  # (available at [s], sample)
+        self._bias = np.zeros(6)
+        self._zero = np.zeros(6)
+        self._raw: deque[FloatArray] = deque(maxlen=25)
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return self.cfg.rate_hz
+
+    def _reset(self, rng: np.random.Generator) -> None:
+        c = self.cfg
+        self._rng = self._cell.rng_sensor
+        self._bias = np.concatenate(
+            [
+                self._rng.uniform(c.bias_force_n.low, c.bias_force_n.high, 3),
+                self._rng.uniform(c.bias_torque_nm.low, c.bias_torque_nm.high, 3),
+            ]
+        )
+        self._zero = np.zeros(6)
+        self._pending.clear()
+        self._raw.clear()
+        self._refill_noise()
+
+    def _refill_noise(self) -> None:
+        """Draws the next 1000 samples' noise at once (one NumPy call, not one per sample)."""
+        std = np.array([self.cfg.force_noise_n] * 3 + [self.cfg.torque_noise_nm] * 3)
+        self._noise = self._rng.standard_normal((1000, 6)) * std
+        self._noise_i = 0
+
+    def _sample(self) -> None:
+        t = self._cell.time_s
+        if self._noise_i >= len(self._noise):
+            self._refill_noise()
+        raw = self._cell.true_wrench_tool() + self._bias + self._noise[self._noise_i]
+        self._noise_i += 1
+        self._raw.append(raw)
+        self._pending.append((t + self.cfg.delay_s, Wrench(t, raw - self._zero)))
+
+    def read(self) -> list[Wrench]:
+        now = self._cell.time_s
+        out = []
+        while self._pending and self._pending[0][0] <= now + 1e-12:
+            out.append(self._pending.popleft()[1])
+        return out
+
+    def zero(self) -> None:
+        """Bias := mean of the last 25 raw samples (0.1 s at 250 Hz), taken out of contact."""
+        if self._raw:
+            self._zero = np.mean(np.asarray(self._raw), axis=0)
