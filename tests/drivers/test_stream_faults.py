@@ -20,6 +20,9 @@ from vfal.kinematics import Chain
 from vfal.spatial import Pose
 
 DT = 0.008
+# 72 ms of command buffering (the protocol's most) instead of the default 24: these tests share two
+# CPU cores with the rest of the suite (pytest -n 2); see test_stream_session.py.
+TEST_START_MOVE = 9
 WireRatios = Callable[[list[np.ndarray], float], dict[str, float]]
 
 
@@ -62,7 +65,9 @@ def test_fault_is_handled(
     outcome: str,
 ) -> None:
     with FakeController(FakeControllerConfig(faults=faults)) as fake:
-        client = StreamMotionClient(StreamMotionConfig(host="127.0.0.1", port=fake.port), chain)
+        client = StreamMotionClient(
+            StreamMotionConfig(host="127.0.0.1", port=fake.port, start_move=TEST_START_MOVE), chain
+        )
         client.connect()
         client.start()
         stream(client, 1.2)
@@ -94,7 +99,9 @@ def test_fault_is_handled(
 
 def test_controller_going_silent_is_a_fault_not_an_exception(chain: Chain) -> None:
     fake = FakeController().start()
-    client = StreamMotionClient(StreamMotionConfig(host="127.0.0.1", port=fake.port), chain)
+    client = StreamMotionClient(
+        StreamMotionConfig(host="127.0.0.1", port=fake.port, start_move=TEST_START_MOVE), chain
+    )
     client.connect()
     client.start()
     stream(client, 0.3)
@@ -107,7 +114,9 @@ def test_controller_going_silent_is_a_fault_not_an_exception(chain: Chain) -> No
 
 def test_nan_and_unreachable_targets_are_refused(chain: Chain) -> None:
     with FakeController() as fake:
-        client = StreamMotionClient(StreamMotionConfig(host="127.0.0.1", port=fake.port), chain)
+        client = StreamMotionClient(
+            StreamMotionConfig(host="127.0.0.1", port=fake.port, start_move=TEST_START_MOVE), chain
+        )
         client.connect()
         client.start()
         T = client.tool_state().T_base_tool

@@ -40,7 +40,15 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float = 1.0) -> bool:
     return predicate()
 
 
+# 72 ms of command buffering (the protocol's most) instead of the default 24: these tests share two
+# CPU cores with the rest of the suite (pytest -n 2), and a starved test process would miss
+# commands as a starved runtime would on the real arm. The protocol handling under test is the
+# same.
+TEST_START_MOVE = 9
+
+
 def make_client(fake: FakeController, chain: Chain, **kw: object) -> StreamMotionClient:
+    kw.setdefault("start_move", TEST_START_MOVE)
     cfg = StreamMotionConfig(host="127.0.0.1", port=fake.port, **kw)  # type: ignore[arg-type]
     return StreamMotionClient(cfg, chain)
 
@@ -100,14 +108,15 @@ def test_session_cartesian_poses_agree(chain: Chain, wire_ratios: WireRatios) ->
         client.connect()
         client.start()
         stream_circle(client, 1.0)
+        client.stop()  # returns once the arm has executed the last command, at rest
         measured = client.tool_state().T_base_tool
         truth = chain.fk(fake.joint_positions_rad())
-        client.stop()
         client.close()
         assert fake.alarms == [] and client.fault is None
-        # 1 mm: the status is at most a few cycles behind the fake's state at 0.1 m/s, and
-        # status angles are f32 (~1e-5 deg).
-        assert np.linalg.norm(measured.position_m - truth.position_m) < 1e-3
+        # 1e-5 m: status angles are f32 (~1e-5 deg, 2e-7 m at 1 m reach) and the arm at rest.
+        assert np.linalg.norm(measured.position_m - truth.position_m) < 1e-5
+        # 1e-5 rad: the same f32 rounding of the angles.
+        assert np.linalg.norm((measured.inverse() @ truth).rotvec_rad()) < 1e-5
         assert_wire_within_limits(fake, wire_ratios)
 
 

@@ -183,6 +183,7 @@ class FakeController:
         self.commands_received = 0
         self.statuses_sent = 0
         self.sessions = 0
+        self.stalls = 0
         self.last_command_received = False
         self.stop_received = False
         self._q = self._settled(np.deg2rad(np.array(self.config.q_init_deg, float)))
@@ -230,17 +231,24 @@ class FakeController:
         self.close()
 
     def serve_forever(self, duration_s: float | None = None) -> None:
-        """Runs the 8 ms tick loop until :meth:`close` (or ``duration_s``)."""
-        t0 = time.monotonic()
-        k = 0
+        """Runs the 8 ms tick loop until :meth:`close` (or ``duration_s``).
+
+        A real controller never runs late. When this thread does (GIL, CPU load), its clock
+        pauses instead of catching up with a burst of statuses that no client could answer in
+        time: a tick more than one cycle late re-bases the schedule (counted in ``stalls``).
+        """
+        t_end = None if duration_s is None else time.monotonic() + duration_s
+        t_tick = time.monotonic()
         while not self._stop.is_set():
-            k += 1
-            t_tick = t0 + k * self.cycle_s
-            if duration_s is not None and t_tick - t0 > duration_s:
+            t_tick += self.cycle_s
+            if t_end is not None and t_tick > t_end:
                 return
-            delay = t_tick - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            now = time.monotonic()
+            if now < t_tick:
+                time.sleep(t_tick - now)
+            elif now - t_tick > self.cycle_s:
+                self.stalls += 1
+                t_tick = now
             with self._lock:
                 self._drain()
                 self._tick()

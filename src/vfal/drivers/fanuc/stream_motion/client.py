@@ -65,6 +65,9 @@ TCP_SOFT_CAP_FRACTION = 0.85
 """The tracker aims at this fraction of the (margined) TCP cap; the rest absorbs the lag of
 the jerk-limited velocity loop and the curvature of the joint-to-TCP map."""
 
+IK_MAX_ITERATIONS = 20
+"""A target this far from the previous one is refused rather than solved slowly."""
+
 _Reply = TypeVar("_Reply", pk.CapabilityPacket, pk.ThresholdResponse)
 
 
@@ -235,7 +238,16 @@ class StreamMotionClient:
         if seed is None:
             self.stats.rejected_targets += 1
             return
-        ik = solve_ik(self.chain, T_base_tool_target, seed, max_iterations=50)
+        # 1 um / 10 urad: far below what the arm resolves; each IK iteration costs ~0.7 ms
+        # of the 8 ms cycle, so the default 0.1 um would buy nothing but time.
+        ik = solve_ik(
+            self.chain,
+            T_base_tool_target,
+            seed,
+            tol_position_m=1e-6,
+            tol_rotation_rad=1e-5,
+            max_iterations=IK_MAX_ITERATIONS,
+        )
         if not ik.converged:
             self.stats.ik_failures += 1
             return

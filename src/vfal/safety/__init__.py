@@ -1,0 +1,13 @@
+"""The safety layer between every controller and every robot backend (simulator included)."""
+
+from vfal.safety.config import ForceLimits, SafetyConfig, WorkspaceBox
+from vfal.safety.guard import SafetyEvent, SafetyLayer, SafetyState
+
+__all__ = [
+    "ForceLimits",
+    "SafetyConfig",
+    "SafetyEvent",
+    "SafetyLayer",
+    "SafetyState",
+    "WorkspaceBox",
+]
