@@ -16,11 +16,12 @@ Force model, in the hole frame with d = R_hole' (t_tool - t_hole) (depth d_z, of
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from vfal.control import TargetObservation
+from vfal.control import ControlCommand, Stage, TargetObservation, VFALController
 from vfal.control.so3 import exp_so3
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
@@ -39,6 +40,7 @@ class SyntheticCell:
     vision_noise_m: float = 0.0
     vision_bias_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     vision_lost: tuple[tuple[float, float], ...] = ()  # capture-time intervals flagged lost
+    vision_dropped: tuple[tuple[float, float], ...] = ()  # capture-time intervals not delivered
     fin_peaks_n: tuple[float, ...] = (6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0)
     fin_pitch_m: float = 1.5e-3
     capture_radius_m: float = 2.5e-3
@@ -93,6 +95,9 @@ class SyntheticCell:
     def observations(self) -> list[TargetObservation]:
         while self._next_capture <= self.t_s:
             t = self._next_capture
+            self._next_capture += self.vision_period_s
+            if any(a <= t < b for a, b in self.vision_dropped):
+                continue
             lost = any(a <= t < b for a, b in self.vision_lost)
             h = self.hole(t)
             p = (
@@ -103,7 +108,6 @@ class SyntheticCell:
             self._pending.append(
                 TargetObservation(t, t + self.vision_latency_s, Pose(p, h.rotation), lost)
             )
-            self._next_capture += self.vision_period_s
         ready = [o for o in self._pending if o.available_time_s <= self.t_s]
         self._pending = [o for o in self._pending if o.available_time_s > self.t_s]
         return ready
@@ -111,3 +115,42 @@ class SyntheticCell:
     def apply(self, T_base_tool_target: Pose) -> None:
         self.tool = T_base_tool_target
         self.t_s += self.dt_s
+
+
+@dataclass
+class Record:
+    """One cycle of a closed-loop run."""
+
+    cmd: ControlCommand
+    n_observations: int
+    offset_in_hole_m: np.ndarray
+
+
+def run_closed_loop(
+    controller: VFALController,
+    cell: SyntheticCell,
+    max_cycles: int = 3000,
+    hook: Callable[[int, SyntheticCell, ToolState, Wrench | None], tuple[ToolState, Wrench | None]]
+    | None = None,
+) -> list[Record]:
+    """Steps controller and cell until DONE or FAILED; ``hook`` may corrupt a cycle's inputs."""
+    records: list[Record] = []
+    for k in range(max_cycles):
+        state, wrench = cell.tool_state(), cell.wrench()
+        if hook is not None:
+            state, wrench = hook(k, cell, state, wrench)
+        obs = cell.observations()
+        cmd = controller.step(cell.t_s, state, wrench, obs)
+        records.append(Record(cmd, len(obs), cell.offset_in_hole()))
+        cell.apply(cmd.T_base_tool_target)
+        if cmd.stage in (Stage.DONE, Stage.FAILED):
+            break
+    return records
+
+
+def stage_sequence(records: list[Record]) -> list[Stage]:
+    out: list[Stage] = []
+    for r in records:
+        if not out or out[-1] is not r.cmd.stage:
+            out.append(r.cmd.stage)
+    return out

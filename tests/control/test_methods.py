@@ -1,0 +1,121 @@
+"""The named methods: each is what the paper's list says, and each runs a task to the end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from vfal.control import METHODS, Stage, VFALController, method_config, method_names
+from vfal.control.config import ContactPolicy, TerminalVelocity
+from vfal.control.lml import prior_G
+
+from .synthetic_cell import SyntheticCell, run_closed_loop, stage_sequence
+
+PAPER_METHODS = {
+    "vision",
+    "admittance",
+    "online_learning",
+    "sync_vfal",
+    "vfal",
+    "vfal_no_online_learning",
+    "high_frequency_controller",
+    "vfal_adaptive",
+}
+
+
+def test_the_papers_list_is_complete() -> None:
+    assert set(method_names()) == PAPER_METHODS == set(METHODS)
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_METHODS))
+def test_every_method_completes_a_static_insertion(name: str) -> None:
+    ctl = VFALController(method_config(name))
+    records = run_closed_loop(ctl, SyntheticCell())
+    seq = stage_sequence(records)
+    assert seq[-1] is Stage.DONE and Stage.COMPLETE in seq
+    complete = next(r for r in records if r.cmd.stage is Stage.COMPLETE)
+    assert complete.cmd.info.fin_peaks == 8
+
+
+def _insert_records(name: str, **cell_kw: object) -> tuple[VFALController, list]:  # type: ignore[type-arg]
+    ctl = VFALController(method_config(name))
+    records = run_closed_loop(ctl, SyntheticCell(**cell_kw))  # type: ignore[arg-type]
+    return ctl, [r for r in records if r.cmd.stage is Stage.INSERT]
+
+
+def test_admittance_keeps_the_prior_and_online_learning_learns() -> None:
+    ctl, _ = _insert_records("admittance")
+    assert np.array_equal(ctl.model.G, prior_G(ctl.config.lml))
+    ctl, _ = _insert_records("online_learning")
+    # The fins' stiffness is learnt: the z/u_z entry moved away from the -1 N/mm prior.
+    assert abs(ctl.model.G[2, 14] - prior_G(ctl.config.lml)[2, 14]) > 0.05
+
+
+def test_force_only_methods_hold_the_pre_contact_velocity() -> None:
+    v = np.array([0.006, 0.0, 0.0])
+    for name in ("admittance", "online_learning"):
+        cfg = method_config(name)
+        assert cfg.insertion.lambda_reg == 0.0
+        assert cfg.method.terminal_velocity is TerminalVelocity.PRE_CONTACT
+        _, insert = _insert_records(name, hole_velocity_m_s=v)
+        twists = np.array([r.cmd.twist_base_tool_terminal for r in insert])
+        # One velocity for the whole contact stage: the filter's prediction at contact.
+        np.testing.assert_array_equal(twists, np.broadcast_to(twists[0], twists.shape))
+        np.testing.assert_allclose(twists[0][:3], v, atol=1e-3)
+
+
+def test_vision_decides_without_force() -> None:
+    cfg = method_config("vision")
+    assert cfg.method.contact_policy is ContactPolicy.VISION
+    _, insert = _insert_records("vision")
+    assert all(r.cmd.info.u is None for r in insert)
+
+
+def test_sync_vfal_decides_once_per_estimate() -> None:
+    _, insert = _insert_records("sync_vfal")
+    decided = [r for r in insert if r.cmd.info.u is not None]
+    assert all(r.n_observations > 0 for r in decided)
+    # 20 Hz estimates in 125 Hz cycles: one decision per 6.25 cycles.
+    assert len(decided) / len(insert) == pytest.approx(1 / 6.25, rel=0.1)
+    assert method_config("sync_vfal").target_filter.compensate_latency is False
+
+
+def test_high_frequency_controller_decides_every_cycle_on_held_force() -> None:
+    _, insert = _insert_records("high_frequency_controller")
+    assert all(r.cmd.info.u is not None for r in insert)
+    cfg = method_config("high_frequency_controller")
+    assert cfg.method.force_at_vision_rate and not cfg.method.decide_on_vision
+
+
+def test_adaptive_lambda_moves_within_its_bounds() -> None:
+    _, insert = _insert_records("vfal_adaptive", hole_velocity_m_s=np.array([0.01, 0.0, 0.0]))
+    lam = np.array([r.cmd.info.lambda_reg for r in insert])
+    cfg = method_config("vfal_adaptive").adaptive_lambda
+    assert np.all((lam >= cfg.lambda_min) & (lam <= cfg.lambda_max))
+    assert lam.max() - lam.min() > 0.05  # it does adapt along the way
+    _, fixed = _insert_records("vfal")
+    assert all(r.cmd.info.lambda_reg == 0.1 for r in fixed)  # the paper's value
+
+
+def test_lambda_is_a_parameter_of_the_regularised_methods_only() -> None:
+    for lam in (1.0, 0.1, 0.01):
+        assert method_config("vfal", lambda_reg=lam).insertion.lambda_reg == lam
+        assert method_config("sync_vfal", lambda_reg=lam).insertion.lambda_reg == lam
+    with pytest.raises(ValueError, match="no pose regulariser"):
+        method_config("admittance", lambda_reg=0.1)
+    with pytest.raises(ValidationError, match=r"lambda_reg[\s\S]*greater than or equal to 0"):
+        method_config("vfal", lambda_reg=-0.1)
+    with pytest.raises(KeyError, match="unknown method"):
+        method_config("lml")
+
+
+def test_inconsistent_thresholds_fail_at_construction() -> None:
+    from vfal.control.config import ControllerConfig, FinPeakConfig, InsertionConfig
+
+    with pytest.raises(ValidationError, match=r"f_hat_max_n=-35\.0 must lie in"):
+        ControllerConfig(
+            insertion=InsertionConfig(f_max_n=-30.0), fin_peaks=FinPeakConfig(f_hat_max_n=-35.0)
+        )
+    with pytest.raises(ValidationError, match=r"f_max_n[\s\S]*less than 0"):
+        InsertionConfig(f_max_n=30.0)
