@@ -1,0 +1,167 @@
+"""F/T sources: the sensor-to-tool transform, RDT bytes, the Net F/T driver against a fake
+sensor, the Stream Motion type-204 source, zeroing."""
+
+from __future__ import annotations
+
+import itertools
+import struct
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig
+from vfal.drivers.fanuc.stream_motion.client import StreamMotionClient, StreamMotionConfig
+from vfal.drivers.ft import (
+    FakeNetFT,
+    NetFTConfig,
+    NetFTError,
+    NetFTSensor,
+    NoSampleError,
+    RDTRecord,
+    SensorMounting,
+    StreamMotionWrenchSource,
+)
+from vfal.drivers.ft.netft import CMD_START_REALTIME, CMD_STOP, parse_rdt_request, rdt_request
+from vfal.interfaces import WrenchSource
+from vfal.kinematics import Chain
+from vfal.spatial import Pose
+
+# The sensor 0.15 m behind the TCP (toward the flange), its axes turned 180 deg about x:
+# z_sensor = -z_tool, y_sensor = -y_tool.
+MOUNT = SensorMounting(Pose(np.array([0.0, 0.0, -0.15]), np.diag([1.0, -1.0, -1.0])))
+
+# A contact at the TCP: the hole's floor pushes back (Fz < 0, the convention) and a wall on the
+# tool's +x side pushes back (Fx < 0), with no torque about the TCP. Worked by hand, the sensor
+# reads F_s = R^T F = (-5, 0, 10) and, about its own origin, T = r x F with r = TCP - sensor =
+# (0, 0, 0.15): (0, -0.75, 0) in the tool frame, (0, 0.75, 0) in the sensor frame.
+WRENCH_TOOL = np.array([-5.0, 0.0, -10.0, 0.0, 0.0, 0.0])
+WRENCH_SENSOR = np.array([-5.0, 0.0, 10.0, 0.0, 0.75, 0.0])
+
+
+def test_mounting_transform_worked_example() -> None:
+    np.testing.assert_allclose(MOUNT.to_tool(WRENCH_SENSOR), WRENCH_TOOL, atol=1e-12)
+
+
+def test_mounting_sign_flips_everything() -> None:
+    flipped = SensorMounting(MOUNT.T_tool_sensor, sign=-1.0)
+    np.testing.assert_allclose(flipped.to_tool(-WRENCH_SENSOR), WRENCH_TOOL, atol=1e-12)
+    with pytest.raises(ValueError, match="sign"):
+        SensorMounting(Pose.identity(), sign=0.5)
+
+
+def test_mounting_is_a_rigid_change_of_frame() -> None:
+    """Power is frame-invariant: F.v + T.w is the same in both frames for a rigid motion."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        T_ts = Pose(rng.normal(size=3) * 0.1, Rotation.random(random_state=rng).as_matrix())
+        m = SensorMounting(T_ts)
+        w_s = rng.normal(size=6)
+        tw_tool = rng.normal(size=6)  # [v at TCP, w] in the tool frame
+        w = tw_tool[3:]
+        v_sensor_origin = tw_tool[:3] + np.cross(w, T_ts.position_m)
+        R = T_ts.rotation
+        tw_s = np.concatenate([R.T @ v_sensor_origin, R.T @ w])
+        # 1e-12: float rounding of a handful of products.
+        assert abs(m.to_tool(w_s) @ tw_tool - w_s @ tw_s) < 1e-12
+
+
+def test_rdt_bytes_against_hand_built_layout() -> None:
+    assert rdt_request(CMD_START_REALTIME, 0) == b"\x12\x34\x00\x02\x00\x00\x00\x00"
+    assert parse_rdt_request(struct.pack(">HHI", 0x1234, 0, 5)) == (CMD_STOP, 5)
+    raw = struct.pack(">III6i", 7, 9, 0, 1_500_000, -2_000_000, 0, 250_000, 0, -1)
+    rec = RDTRecord.from_bytes(raw)
+    assert (rec.rdt_sequence, rec.ft_sequence, rec.status) == (7, 9, 0)
+    np.testing.assert_allclose(
+        rec.wrench(1_000_000, 500_000), [1.5, -2.0, 0.0, 0.5, 0.0, -2e-6], rtol=1e-12
+    )
+    assert rec.to_bytes() == raw
+    with pytest.raises(NetFTError):
+        RDTRecord.from_bytes(raw[:-1])
+    with pytest.raises(NetFTError, match="header"):
+        parse_rdt_request(struct.pack(">HHI", 0x4321, 2, 0))
+
+
+def wait_for(source: WrenchSource, n: int, timeout_s: float = 2.0) -> list:
+    out: list = []
+    deadline = time.monotonic() + timeout_s
+    while len(out) < n and time.monotonic() < deadline:
+        out += source.read()
+        time.sleep(0.005)
+    return out
+
+
+def test_netft_session_scales_transforms_and_zeroes() -> None:
+    bias = np.array([0.3, -0.2, 1.0, 0.01, 0.0, -0.02])  # sensor offset before zeroing
+    load = {"on": False}
+
+    def model(t: float) -> np.ndarray:
+        return bias + (WRENCH_SENSOR if load["on"] else 0.0)
+
+    with FakeNetFT(model, rate_hz=500.0, counts_per_force=1e6, counts_per_torque=1e6) as fake:
+        cfg = NetFTConfig(host="127.0.0.1", port=fake.port, sample_rate_hz=500.0)
+        with NetFTSensor(cfg, MOUNT) as sensor:
+            assert isinstance(sensor, WrenchSource)
+            samples = wait_for(sensor, 50)
+            assert len(samples) >= 50
+            # Before zeroing the bias shows, transformed; 1e-6: counts are integers at 1e6/N.
+            np.testing.assert_allclose(samples[-1].wrench_tool, MOUNT.to_tool(bias), atol=1e-6)
+            sensor.zero()
+            load["on"] = True
+            time.sleep(0.05)
+            sensor.read()
+            samples = wait_for(sensor, 10)
+            np.testing.assert_allclose(samples[-1].wrench_tool, WRENCH_TOOL, atol=1e-5)
+            assert all(b.time_s >= a.time_s for a, b in itertools.pairwise(samples))
+            assert sensor.status_errors == 0 and sensor.malformed == 0
+    assert fake.requests[0] == (CMD_START_REALTIME, 0) and fake.requests[-1][0] == CMD_STOP
+
+
+def test_netft_status_fault_drops_samples() -> None:
+    with FakeNetFT(lambda t: np.zeros(6), rate_hz=500.0, status_fault_at_s=0.1) as fake:
+        cfg = NetFTConfig(host="127.0.0.1", port=fake.port)
+        with NetFTSensor(cfg, MOUNT) as sensor:
+            time.sleep(0.3)
+            got = sensor.read()
+            assert sensor.status_errors > 0
+            # Only the healthy 0.1 s worth came through (500 Hz): 60 allows for timing slack.
+            assert 0 < len(got) <= 60
+
+
+def test_netft_unreachable_is_a_clear_error() -> None:
+    with FakeNetFT(lambda t: np.zeros(6)) as fake:
+        port = fake.port
+    sensor = NetFTSensor(NetFTConfig(host="127.0.0.1", port=port, reply_timeout_s=0.1), MOUNT)
+    with pytest.raises(NetFTError, match=f"127.0.0.1:{port}"):
+        sensor.start()
+
+
+def test_zero_without_samples_raises() -> None:
+    sensor = NetFTSensor(NetFTConfig(host="127.0.0.1"), MOUNT)
+    with pytest.raises(NoSampleError):
+        sensor.zero()
+
+
+def test_stream_motion_force_source(chain: Chain) -> None:
+    offset = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
+    cfg = FakeControllerConfig(force_in_status=True, wrench_model=lambda T: WRENCH_SENSOR + offset)
+    with FakeController(cfg) as fake:
+        client = StreamMotionClient(
+            StreamMotionConfig(host="127.0.0.1", port=fake.port, request_force=True), chain
+        )
+        client.connect()
+        client.start()
+        source = StreamMotionWrenchSource(client, MOUNT)
+        assert isinstance(source, WrenchSource) and source.sample_rate_hz == pytest.approx(125.0)
+        got = wait_for(source, 10)
+        # 1e-5: the status carries f32 (7 significant digits on ~10 N).
+        np.testing.assert_allclose(
+            got[-1].wrench_tool, MOUNT.to_tool(WRENCH_SENSOR + offset), atol=1e-5
+        )
+        source.zero()  # the constant reading becomes the bias
+        got = wait_for(source, 5)
+        np.testing.assert_allclose(got[-1].wrench_tool, np.zeros(6), atol=1e-5)
+        client.stop()
+        client.close()
+        assert fake.alarms == []
