@@ -205,6 +205,13 @@ class FakeController:
         with self._lock:
             return self._q.copy()
 
+    def set_joint_positions_rad(self, q_rad: FloatArray) -> None:
+        """Puts the arm at ``q_rad`` (a completed RMI setup move); refused while streaming."""
+        with self._lock:
+            if self._active:
+                raise RuntimeError("setup move refused: a Stream Motion session is active")
+            self._q = self._settled(np.asarray(q_rad, dtype=np.float64).reshape(self._n))
+
     def launch_program(self) -> None:
         """The STREAM_MOTN teach-pendant program is running and waits at IBGN."""
         self.program_running = True
