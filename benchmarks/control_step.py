@@ -18,6 +18,13 @@ Example::
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread: a 125 Hz loop must not share a thread pool with the rest of the process, and
+# the naive reference's 114 x 114 products otherwise spend their p99 waiting for busy cores.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import json
 import math
@@ -133,6 +140,7 @@ def run(cycles: int) -> dict[str, float | int | str]:
         "cycles": len(us),
         "python": platform.python_version(),
         "machine": platform.processor() or platform.machine(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
     }
 
 

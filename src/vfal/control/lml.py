@@ -29,13 +29,16 @@ Update (LML): a Kalman filter over vec(G) with random-walk dynamics and the meas
 normalised to 1, so ONE covariance ``Sigma`` (19 x 19) is shared by the six rows:
 
     Sigma- = Sigma + Q;  z = y - G s;  c = s' Sigma- s + 1;  l = Sigma- s / c
-    G <- G + z l';       Sigma <- (I - l s') Sigma- (I - l s')' + l l'   (Joseph form)
+    G <- G + z l';       Sigma <- (I - l s') Sigma- (I - l s')' + l l'   (Joseph form,
+                                                                        expanded, O(19^2))
 
 O(19^2) per step instead of the O(114^3) of the Kronecker-form filter it equals
 (tests/control/test_lml.py).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -159,14 +162,16 @@ class LinearForceModel:
         outer = np.multiply.outer
         Sm = self.Sigma + self.Q
         Sw = Sm.dot(s)
-        gain = Sw / (Sw.dot(s) + 1.0)
+        c = Sw.dot(s) + 1.0
+        gain = Sw / c
         self.G = self.G + outer(wrench - self.G.dot(s), gain)
-        # Joseph form (I - l s') Sm (I - l s')' + l l' by rank-one factors, O(19^2): with
-        # B = (I - l s') Sm = Sm - l Sw', it is B - (B s) l' + l l'. The factor (B s - l)
-        # vanishes for the exact gain; keeping it is what makes the form robust to roundoff.
-        B = Sm - outer(gain, Sw)
-        Sigma = B - outer(B.dot(s) - gain, gain)
-        self.Sigma = 0.5 * (Sigma + Sigma.T)
+        # Joseph form (I - l s') Sm (I - l s')' + l l', expanded to rank-one terms, O(19^2):
+        # Sm - l Sw' - Sw l' + c l l'. It is first-order insensitive to roundoff in the gain
+        # (the point of Joseph's form) and symmetric in floating point by construction
+        # (x_i y_j + y_i x_j is the same sum either way round; k_i k_j = k_j k_i).
+        X = outer(gain, Sw)
+        k = gain * math.sqrt(c)
+        self.Sigma = Sm - (X + X.T) + outer(k, k)
 
 
 def _state(s: ArrayLike) -> FloatArray:

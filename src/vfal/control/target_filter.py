@@ -16,7 +16,8 @@ late and possibly out of order:
 * newer capture time than the filter's: predicted forward and folded in (normal case);
 * older than the filter's but inside ``history_window_s``: the filter is rewound to the snapshot
   before it and the stored estimates are re-folded in capture order (exact, not approximate);
-* older than the window, or ``now - capture > stale_age_s`` on arrival: dropped as stale;
+* older than the window or than every stored estimate (e.g. the one the filter was
+  initialised on), or ``now - capture > stale_age_s`` on arrival: dropped as stale;
 * ``lost`` flag (the estimator says it lost the object): no pose is used; tracking is reported
   lost until an estimate captured later than the flag is accepted;
 * gating: an estimate whose innovation exceeds the chi^2 gate (position or rotation block) is

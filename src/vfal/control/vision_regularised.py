@@ -34,6 +34,7 @@ from vfal.control.config import AdaptiveLambdaConfig
 FloatArray = NDArray[np.float64]
 
 _EYE6 = np.eye(6)
+_ZERO_U_ONE = np.array([0.0] * 6 + [1.0])
 
 
 def expected_force(F_prev: FloatArray, delta_n: float, f_max_n: float) -> FloatArray:
@@ -64,7 +65,7 @@ def solve_control(
         ridge: Added to the diagonal [N^2/mm^2] (numerical, keeps lambda = 0 solvable).
     """
     Gu = G[:, 12:18]
-    c = G[:, 0:6].dot(p_prev) + G[:, 6:12].dot(F_prev) + G[:, 18]
+    c = G.dot(np.concatenate((p_prev, F_prev, _ZERO_U_ONE)))  # G_p p + G_F F + g
     M = Gu.T.dot(Gu)
     M += (lambda_reg + ridge) * _EYE6
     rhs = Gu.T.dot(F_expected - c) + lambda_reg * (p_target - p_prev)
