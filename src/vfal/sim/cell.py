@@ -138,6 +138,7 @@ class SimCell:
             self.arm.jerk_rad_s3 * scale,
             self.arm.tcp_speed_cap_m_s,
             HOME_SEED_RAD,
+            ctrl.control_period_s,
         )
         self.robot = SimRobot(self)
         self.ft = SimWrenchSensor(self)

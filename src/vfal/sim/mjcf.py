@@ -28,6 +28,10 @@ _VISUAL = 'contype="0" conaffinity="0"'
 SENSOR_LENGTH_M = 0.045  # FS-15iA body height, flange to tool plate (datasheet class figure)
 TOOL_MOUNT_MASS_KG = 0.35  # sensor tool plate + rigid part of the printed bowl
 TAG_SIZE_M = 0.05  # AprilTag black square edge [m]
+# Reflected rotor inertia per joint, main axes and wrist [kg m^2]: a servo motor rotor of order
+# 1e-4 kg m^2 seen through a ~100:1 strain-wave gear is ~1 kg m^2 at the joint. It dominates the
+# wrist's own link inertia and so sets the servo's stiffness (kp = w^2 M_ii).
+ARMATURE_KGM2 = (2.0, 0.5)
 
 
 def _f(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
@@ -104,11 +108,12 @@ def _arm_xml(arm: ArmSpec, tool_xml: str) -> str:
                 f'rgba="0.92 0.92 0.92 1" {_VISUAL}/>'
             )
         color_joint = '<geom type="sphere" size="0.07" rgba="0.2 0.6 0.3 1" ' + _VISUAL + "/>"
+        armature = ARMATURE_KGM2[0] if i < 3 else ARMATURE_KGM2[1]
         out.append(
             f'<body name="{link.name}" pos="{_f(j.origin_m)}" gravcomp="1">'
             f'<inertial pos="{_f(link.com_m)}" mass="{link.mass_kg}" fullinertia="{_f(link.inertia_kgm2)}"/>'
             f'<joint name="{j.name}" type="hinge" axis="{_f(j.axis)}" '
-            f'range="{j.lower_rad:.9g} {j.upper_rad:.9g}" armature="0.05" damping="1"/>'
+            f'range="{j.lower_rad:.9g} {j.upper_rad:.9g}" armature="{armature:.6g}" damping="1"/>'
             f"{geom}{color_joint}"
         )
         closers.append("</body>")

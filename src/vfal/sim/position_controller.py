@@ -2,33 +2,39 @@
 
 Each control cycle the client sends a target tool pose and the tool velocity it should have
 there (Stream Motion style). The controller turns them into joint targets (IK, and the
-Jacobian's damped pseudo-inverse for the velocity) and runs a joint-space reference filter,
-critically damped with natural frequency ``omega = 2 / response_time_s``:
+Jacobian's damped pseudo-inverse for the velocity) and shapes its joint reference in two
+stages:
 
-    qdd_r = omega^2 (q_T - q_r) + 2 omega (qd_T - qd_r)
+1. the stock response: a critically damped linear filter with natural frequency
+   ``omega = 2 / response_time_s``,
+   ``qdd_f = omega^2 (q_T - q_f) + 2 omega (qd_T - qd_f)``,
+   so a target that moves at v is followed with no lag when its velocity is given, and
+   ``v * response_time_s`` behind when it is not: the lag of a stock PD position controller
+   that the paper measured as 1-2 cm;
+2. the limits: an online jerk-limited trajectory generator (Ruckig) carries the reference
+   toward the filter's state within the arm's joint velocity, acceleration and jerk limits
+   (crx10ia_l.yaml), with the joint velocity limits scaled so that the tool cannot pass the
+   750 mm/s TCP cap in any direction.
 
-clamped to the arm's joint velocity, acceleration and jerk limits and to the TCP speed cap.
-A target that moves at v is therefore followed with no lag when its velocity is given, and
-``v * response_time_s`` behind when it is not: the lag of a stock PD position controller that
-the paper measured as 1-2 cm. The joint servo (in the MuJoCo model) tracks this reference.
-
-Pure NumPy: the fake FANUC controller of the hardware tests could reuse it.
+The joint servo (in the MuJoCo model) tracks this reference. Pure NumPy and Ruckig: the fake
+FANUC controller of the hardware tests can reuse it with the NumPy kinematics.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError, Synchronization
 
 from vfal.kinematics.chain import Kinematics, solve_ik
 from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
-REACH_M = 1.8  # bound on any joint axis to tool distance of the CRX-10iA/L with its tool [m]
+TCP_CAP_MARGIN = 0.98  # fraction of the TCP speed cap the reference keeps under
 
 
 class ReferenceFilter:
-    """The controller's joint reference (q_r, qd_r, qdd_r) and its limited second-order filter.
+    """The controller's joint reference (q, qd, qdd): the stock filter, then the limits.
 
     Args:
         chain: Arm kinematics with the tool (NumPy chain, or the simulator's MuJoCo one).
@@ -36,6 +42,7 @@ class ReferenceFilter:
         velocity_limit_rad_s, acceleration_limit_rad_s2, jerk_limit_rad_s3: (6,) limits.
         tcp_speed_cap_m_s: Collaborative TCP speed cap [m/s] (750 mm/s on the CRX).
         q0: (6,) initial joint positions [rad].
+        control_period_s: The period ``advance`` is called with [s].
     """
 
     def __init__(
@@ -47,6 +54,7 @@ class ReferenceFilter:
         jerk_limit_rad_s3: FloatArray,
         tcp_speed_cap_m_s: float,
         q0: FloatArray,
+        control_period_s: float = 0.008,
     ):
         if response_time_s <= 0:
             raise ValueError(f"response_time_s must be > 0, got {response_time_s}")
@@ -56,12 +64,23 @@ class ReferenceFilter:
         self.a_max = np.asarray(acceleration_limit_rad_s2, float)
         self.j_max = np.asarray(jerk_limit_rad_s3, float)
         self.tcp_cap = float(tcp_speed_cap_m_s)
+        self.n = int(self.v_max.shape[0])
+        self._otg = Ruckig(self.n, control_period_s)
+        self._inp = InputParameter(self.n)
+        self._out = OutputParameter(self.n)
+        self._inp.max_acceleration = self.a_max.tolist()
+        self._inp.max_jerk = self.j_max.tolist()
+        # Each joint reaches its own target: coupling the joints in time would let one far
+        # joint slow all the others, which a streaming controller does not do.
+        self._inp.synchronization = Synchronization.No
         self.reset(q0)
 
     def reset(self, q0: FloatArray) -> None:
         self.q = np.array(q0, float)
         self.qd = np.zeros_like(self.q)
         self.qdd = np.zeros_like(self.q)
+        self.q_f = self.q.copy()
+        self.qd_f = np.zeros_like(self.q)
         self.q_target = self.q.copy()
         self.qd_target = np.zeros_like(self.q)
 
@@ -80,22 +99,42 @@ class ReferenceFilter:
         return True
 
     def advance(self, dt_s: float) -> None:
-        """Integrates the reference over ``dt_s`` (one semi-implicit Euler step: at the
-        controller's omega of about 10 rad/s and an 8 ms period, omega dt = 0.08)."""
+        """Moves the reference on by one period ``dt_s``."""
         h = dt_s
         w = self.omega
-        jh = self.j_max * h
-        a_des = w * w * (self.q_target - self.q) + 2.0 * w * (self.qd_target - self.qd)
-        a = self.qdd + np.minimum(np.maximum(a_des - self.qdd, -jh), jh)
-        a = np.minimum(np.maximum(a, -self.a_max), self.a_max)
-        qd = np.minimum(np.maximum(self.qd + a * h, -self.v_max), self.v_max)
-        self.qdd = (qd - self.qd) / h
-        self.qd = qd
-        self.q = self.q + qd * h
-        # TCP cap: scale the joint velocity if the tool would exceed it. No joint is farther
-        # than REACH_M from the tool, so below that bound the Jacobian is not needed.
-        if float(np.abs(qd).sum()) * REACH_M > self.tcp_cap:
-            v_tcp = self.chain.jacobian(self.q)[:3] @ self.qd
-            speed = float(np.linalg.norm(v_tcp))
-            if speed > self.tcp_cap:
-                self.qd *= self.tcp_cap / speed
+        # Stage 1, the stock response (semi-implicit Euler; omega dt = 0.08 at 8 ms).
+        qdd_f = w * w * (self.q_target - self.q_f) + 2.0 * w * (self.qd_target - self.qd_f)
+        self.qd_f = self.qd_f + qdd_f * h
+        self.q_f = self.q_f + self.qd_f * h
+        # Stage 2, the limits. The TCP speed is at most sum_i |J_v,i| |qd_i|, so joint velocity
+        # limits scaled to keep that sum under the cap keep the tool under it whatever the
+        # direction (conservative: the full cap is reached only along a single joint's motion).
+        col = np.linalg.norm(self.chain.jacobian(self.q)[:3], axis=0)
+        bound = float(col @ self.v_max)
+        scale = min(1.0, TCP_CAP_MARGIN * self.tcp_cap / bound) if bound > 0 else 1.0
+        self.q, self.qd, self.qdd = self._otg_step(h, scale)
+
+    def _otg_step(self, h: float, v_scale: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        inp = self._inp
+        inp.current_position = self.q.tolist()
+        inp.current_velocity = self.qd.tolist()
+        inp.current_acceleration = self.qdd.tolist()
+        inp.target_position = self.q_f.tolist()
+        v_lim = self.v_max * v_scale
+        inp.target_velocity = np.clip(self.qd_f, -v_lim, v_lim).tolist()
+        inp.target_acceleration = [0.0] * self.n
+        inp.max_velocity = v_lim.tolist()
+        try:
+            result = self._otg.update(inp, self._out)
+        except RuckigError:
+            result = Result.Error
+        if result not in (Result.Working, Result.Finished):
+            # No feasible limited trajectory this cycle (e.g. a state past a scaled limit):
+            # hold the velocity and let the next cycle replan.
+            return self.q + self.qd * h, self.qd.copy(), np.zeros(self.n)
+        out = self._out
+        return (
+            np.array(out.new_position),
+            np.array(out.new_velocity),
+            np.array(out.new_acceleration),
+        )

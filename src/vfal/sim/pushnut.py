@@ -22,8 +22,8 @@ one ``d`` above the tip. Per fin, three phases give one axial force peak:
 Jam: the near side of a fin is compressed by ``delta + |e|``; a fin folds flat at
 ``delta_max + fold_margin``. If that limit is reached in phase 1 the fin cannot pass: it is
 blocked at the depth where the limit was reached and resists further advance with
-``k_jam``, a monotone rise without a peak (what the paper's recovery detects). It frees when
-the offset shrinks again.
+``k_jam``, a monotone rise without a peak (what the paper's recovery detects), however far it
+is pushed. It frees when the offset shrinks below the margin again or the nut backs off.
 
 The fin also centres the nut: lateral stiffness ``F_pk / delta_max * (delta / delta_max)``.
 
@@ -105,6 +105,8 @@ class PushnutState:
 
     through: NDArray[np.bool_]
     engaged_ever: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    jam_depth_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    """Depth at which each fin jammed; NaN while it is not jammed."""
 
 
 class Pushnut:
@@ -118,12 +120,17 @@ class Pushnut:
             )
         self.p = params
         n = params.n_fins
-        self.state = PushnutState(through=np.zeros(n, bool), engaged_ever=np.zeros(n, bool))
+        self.state = PushnutState(
+            through=np.zeros(n, bool),
+            engaged_ever=np.zeros(n, bool),
+            jam_depth_m=np.full(n, np.nan),
+        )
         self.disengagements = 0
 
     def reset(self) -> None:
         self.state.through[:] = False
         self.state.engaged_ever[:] = False
+        self.state.jam_depth_m[:] = np.nan
         self.disengagements = 0
 
     def fins_outside(self) -> int:
@@ -164,6 +171,21 @@ class Pushnut:
         jammed = False
         for j in range(p.n_fins):
             z = float(p.fin_offsets_m[j])
+            d_jam = float(st.jam_depth_m[j])
+            if d_jam == d_jam:  # jammed (not NaN): folded between core and bore wall
+                margin = float(p.fold_margin_m[j])
+                if e <= margin or depth_m < d_jam:
+                    st.jam_depth_m[j] = np.nan  # realigned, or backed off: the fin is free
+                else:
+                    delta_b = dmax + margin - e
+                    k_pk = float(p.peak_force_n[j]) / dmax**2
+                    force -= k_pk * (delta_b**2 + 0.5 * e**2) + p.jam_stiffness_n_m * (
+                        depth_m - d_jam
+                    )
+                    stiffness -= p.jam_stiffness_n_m
+                    lateral += float(p.peak_force_n[j]) / dmax
+                    jammed = True
+                    continue
             if depth_m <= z - L_c and not st.through[j]:
                 continue  # cone not yet at the edge, and this fin never passed
             if depth_m >= z + t:
@@ -188,9 +210,11 @@ class Pushnut:
                 k_pk = float(p.peak_force_n[j]) / dmax**2
                 margin = float(p.fold_margin_m[j])
                 if e > margin and delta + e >= dmax + margin:
-                    # Jam: blocked where delta_b + e reached the fold limit.
+                    # Jam: the near side folded flat where delta_b + e reached the fold limit;
+                    # the fin stays blocked there until realigned or backed off.
                     delta_b = dmax + margin - e
                     d_b = z - L_c + (R_h + delta_b - R_c) / slope
+                    st.jam_depth_m[j] = d_b
                     force -= k_pk * (delta_b**2 + 0.5 * e**2) + p.jam_stiffness_n_m * max(
                         depth_m - d_b, 0.0
                     )

@@ -1,0 +1,86 @@
+"""Scenario loading: built-ins, user files, and bad input named before anything runs."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from vfal.scenario import ScenarioError, builtin_names, load_scenario, scenario_from_dict
+
+REQUIRED_BUILTINS = {"fixed", "1d", "1d_fast", "3d", "2d_human"}
+
+
+def test_builtins_load_and_match_the_paper() -> None:
+    assert REQUIRED_BUILTINS <= set(builtin_names())
+    kinds = {n: load_scenario(n) for n in REQUIRED_BUILTINS}
+    assert kinds["fixed"].base.kind == "fixed"
+    assert kinds["1d"].base.kind == "cable_1d" and kinds["1d"].nut.kind == "cylinder"
+    assert kinds["3d"].base.kind == "motor_3d" and kinds["3d"].nut.kind == "cross_fin"
+    # Paper Experiment 4: double speed.
+    assert kinds["1d_fast"].base.cable.speed_mm_s == 2 * kinds["1d"].base.cable.speed_mm_s
+    # Paper: eight fins on the cylinder nut; the cross-fin nut's fins are smaller.
+    assert kinds["1d"].nut.fins == 8
+    assert kinds["3d"].nut.fin_radius_mm < kinds["1d"].nut.fin_radius_mm
+
+
+def test_user_file_works(tmp_path: Path) -> None:
+    f = tmp_path / "mine.yaml"
+    f.write_text(
+        yaml.safe_dump(
+            {"name": "mine", "base": {"kind": "cable_1d", "cable": {"speed_mm_s": 12.5}}}
+        )
+    )
+    s = load_scenario(f)
+    assert s.name == "mine" and s.base.cable.speed_mm_s == 12.5
+
+
+@pytest.mark.parametrize(
+    ("data", "field", "value", "allowed"),
+    [
+        ({"name": "x", "base": {"kind": "boat"}}, "base.kind", "'boat'", "allowed values"),
+        ({"name": "x", "nut": {"kind": "bolt"}}, "nut.kind", "'bolt'", "allowed values"),
+        (
+            {"name": "x", "base": {"cable": {"speed_mm_s": -3}}},
+            "base.cable.speed_mm_s",
+            "-3",
+            "greater than or equal to 0",
+        ),
+        (
+            {"name": "x", "sensor": {"force_noise_n": float("nan")}},
+            "sensor.force_noise_n",
+            "nan",
+            "finite",
+        ),
+        ({"base": {}}, "name", "(missing)", "required"),
+        (
+            {"name": "x", "nut": {"fin_peak_force_n": {"low": 9, "high": 3}}},
+            "nut.fin_peak_force_n",
+            "'low': 9",
+            "must not exceed",
+        ),
+        ({"name": "x", "camera": {"widht_px": 3}}, "camera.widht_px", "3", "unknown field"),
+    ],
+)
+def test_bad_input_names_field_value_and_allowed(
+    data: dict, field: str, value: str, allowed: str
+) -> None:
+    with pytest.raises(ScenarioError) as err:
+        scenario_from_dict(data, "test")
+    msg = str(err.value)
+    assert field in msg and value in msg and allowed.lower() in msg.lower(), msg
+
+
+def test_cross_field_consistency() -> None:
+    with pytest.raises(ScenarioError, match="whole multiple"):
+        scenario_from_dict({"name": "x", "physics": {"timestep_s": 0.0015}})
+    with pytest.raises(ScenarioError, match="fin_radius_mm"):
+        scenario_from_dict({"name": "x", "nut": {"fin_radius_mm": 3.0}})
+
+
+def test_unknown_name_and_bad_yaml(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+    f = tmp_path / "bad.yaml"
+    f.write_text("name: [unclosed")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(f)

@@ -1,0 +1,105 @@
+"""The wrist sensor in the project's convention, its rate, delay, bias and noise."""
+
+import numpy as np
+import pytest
+
+from vfal.scenario import load_scenario
+from vfal.sim.cell import SimCell
+from vfal.spatial import average_wrench
+
+
+@pytest.fixture
+def cell() -> SimCell:
+    return SimCell(load_scenario("fixed"), seed=3)
+
+
+def hold(cell: SimCell, seconds: float) -> None:
+    """Holds the start pose; the servo keeps the arm still."""
+    T = cell.robot.tool_state().T_base_tool
+    t_end = cell.now_s() + seconds
+    while cell.now_s() < t_end - 1e-9:
+        cell.robot.command(T, np.zeros(6))
+        cell.sleep_until(cell.now_s() + cell.robot.control_period_s)
+
+
+def test_known_external_force_at_the_tip_reads_as_the_convention_says(cell: SimCell) -> None:
+    d = cell.data
+    for f_world in ([5.0, 0.0, 0.0], [0.0, -3.0, 0.0], [0.0, 0.0, 8.0]):
+        F = np.array(f_world)
+        d.xfrc_applied[cell.b_nut, :3] = F
+        for _ in range(3):  # re-aim the couple at the deflected tip as the nut settles
+            tip, com = d.site_xpos[cell.s_tip].copy(), d.xipos[cell.b_nut].copy()
+            d.xfrc_applied[cell.b_nut, 3:] = np.cross(tip - com, F)  # the force acts at the tip
+            hold(cell, 0.3)
+        w = cell.true_wrench_tool()
+        R_tool = cell.robot.tool_state().T_base_tool.rotation  # after the arm gave way
+        # Static after the spring settles (0.9 s >> 1/(zeta w)): forces exact to 1e-3 N;
+        # the tip moved < 3 mm from the TCP, so the torque about the TCP is under 3 mm * 8 N.
+        assert np.allclose(w[:3], R_tool.T @ F, atol=1e-3)
+        assert np.all(np.abs(w[3:]) < 0.03)
+    # Pushing the nut up against the insertion direction (a floor) is Fz < 0.
+    assert w[2] < -7.9
+
+
+def test_offset_force_gives_the_lever_torque(cell: SimCell) -> None:
+    d = cell.data
+    R_tool = cell.robot.tool_state().T_base_tool.rotation
+    tcp = cell.robot.tool_state().T_base_tool.position_m
+    com = d.xipos[cell.b_nut].copy()
+    lever = R_tool @ np.array([0.0, 0.0, -0.01])  # 10 mm up the nut from the tip
+    F = np.array([4.0, 0.0, 0.0])
+    d.xfrc_applied[cell.b_nut, :3] = F
+    d.xfrc_applied[cell.b_nut, 3:] = np.cross(tcp + lever - com, F)
+    hold(cell, 0.6)
+    w = cell.true_wrench_tool()
+    expected = R_tool.T @ np.cross(lever, F)
+    # The gripper tilts the nut by under a degree: torque within 2% of 0.04 N m.
+    assert np.allclose(w[3:], expected, atol=1e-3)
+
+
+def test_rate_delay_zeroing_and_noise(cell: SimCell) -> None:
+    cfg = cell.scenario.sensor
+    period = cell.robot.control_period_s
+    samples = []
+    for _ in range(250):
+        t = cell.now_s()
+        cell.robot.command(cell.robot.tool_state().T_base_tool, np.zeros(6))
+        cell.sleep_until(t + period)
+        got = cell.ft.read()
+        # 250 Hz sensor, 125 Hz control: two samples per cycle (one in the first, the other
+        # still in its 4 ms transport delay), each at least delay_s old.
+        assert len(got) == (1 if not samples else 2)
+        assert all(cell.now_s() - s.time_s >= cfg.delay_s - 1e-9 for s in got)
+        samples += got
+    W = np.array([s.wrench_tool for s in samples])
+    # Zeroed at reset on 25 samples: the mean is within 4 standard errors of 0, counting the
+    # zeroing's own error (25 samples) and this mean's (500 samples).
+    assert np.all(np.abs(W[:, :3].mean(axis=0)) < 4 * cfg.force_noise_n * np.sqrt(1 / 25 + 1 / 500))
+    # Noise std as configured, within the 10% sampling error of 500 draws.
+    assert np.allclose(W[:, :3].std(axis=0), cfg.force_noise_n, rtol=0.12)
+    avg = average_wrench(samples[:2])
+    assert avg is not None and avg.wrench_tool.shape == (6,)
+
+
+def test_fin_force_is_felt_by_the_sensor() -> None:
+    """Hold the nut still in the first fin's cone: the sensor reads the fin model's force."""
+    cell = SimCell(load_scenario("fixed"), seed=0)
+    H = cell.hole_pose()
+    from vfal.spatial import Pose
+
+    depth = float(cell.geometry.fin_offsets_m[0]) - 0.3e-3
+    T = H @ Pose(np.array([0.0, 0.0, depth]), np.eye(3))
+    # Creep down to it, then hold.
+    z0 = -0.03
+    for k in range(600):
+        z = min(depth, z0 + 0.01 * (k + 1) * 0.008)
+        cell.robot.command(H @ Pose(np.array([0.0, 0.0, z]), np.eye(3)), np.zeros(6))
+        cell.sleep_until(cell.now_s() + 0.008)
+    del T
+    cell.ft.read()
+    hold(cell, 0.3)
+    fz = np.mean([s.wrench_tool[2] for s in cell.ft.read()])
+    # Static: the fin's axial force is all the nut feels (core clear of the bore); 0.3 N is
+    # three standard errors of the mean of ~75 noisy samples plus the payload inertia.
+    assert fz < -1.0
+    assert fz == pytest.approx(cell._fin.force_n, abs=0.3)

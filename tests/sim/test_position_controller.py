@@ -1,0 +1,78 @@
+"""The emulated industrial controller: the stock lag, its removal by a terminal velocity,
+and the limits."""
+
+import numpy as np
+import pytest
+
+from vfal.kinematics import Chain, load_crx10ia_l
+from vfal.sim.position_controller import ReferenceFilter
+from vfal.spatial import Pose
+
+Q_HOME = np.array([0.244, 0.478, -0.558, 0.0, -0.532, -0.244])
+
+
+def make(response_time_s: float = 0.2) -> tuple[ReferenceFilter, Chain]:
+    spec = load_crx10ia_l()
+    chain = Chain(spec, spec.T_flange_toolplate @ Pose(np.array([0, 0, 0.12]), np.eye(3)))
+    f = ReferenceFilter(
+        chain,
+        response_time_s,
+        spec.velocity_rad_s,
+        spec.acceleration_rad_s2,
+        spec.jerk_rad_s3,
+        spec.tcp_speed_cap_m_s,
+        Q_HOME,
+    )
+    return f, chain
+
+
+def follow(v_m_s: float, give_velocity: bool, seconds: float = 3.0) -> float:
+    f, chain = make()
+    T0 = chain.fk(Q_HOME)
+    dt = 0.008
+    v = np.array([0.0, v_m_s, 0.0])
+    for k in range(round(seconds / dt)):
+        t = (k + 1) * dt
+        T = Pose(T0.position_m + v * t, T0.rotation)
+        assert f.set_target(T, np.r_[v if give_velocity else np.zeros(3), np.zeros(3)])
+        f.advance(dt)
+    return float(np.linalg.norm(chain.fk(f.q).position_m - (T0.position_m + v * seconds)))
+
+
+def test_stock_lag_is_speed_times_response_time() -> None:
+    # Critically damped: steady-state error to a ramp = 2 v / omega = v * response_time_s.
+    # The semi-implicit Euler step at 8 ms shortens it by v * dt (4%); the joint-space filter
+    # is linear to first order in the small Cartesian motion (10 mm over the arm's 1 m).
+    for v in (0.02, 0.04):
+        assert follow(v, give_velocity=False) == pytest.approx(v * (0.2 - 0.008), rel=0.02)
+
+
+def test_terminal_velocity_removes_the_lag() -> None:
+    # 7.7 mm without it (above); what remains comes from mapping the Cartesian velocity to
+    # joint rates at the target pose rather than along the way: under 0.5 mm.
+    assert follow(0.04, give_velocity=True) < 0.5e-3
+
+
+def test_limits_hold_on_a_large_step() -> None:
+    f, chain = make(response_time_s=0.05)
+    T0 = chain.fk(Q_HOME)
+    goal = Pose(T0.position_m + np.array([0.0, 0.3, -0.1]), T0.rotation)
+    assert f.set_target(goal, np.zeros(6))
+    dt = 0.008
+    prev_qd = f.qd.copy()
+    for _ in range(300):
+        f.advance(dt)
+        assert np.all(np.abs(f.qd) <= f.v_max + 1e-12)
+        assert np.all(np.abs(f.qd - prev_qd) / dt <= f.a_max + 1e-9)
+        # The cap is enforced with the Jacobian at the start of each 8 ms step; it changes by
+        # well under 1% over one step.
+        assert np.linalg.norm(chain.jacobian(f.q)[:3] @ f.qd) <= 1.01 * f.tcp_cap
+        prev_qd = f.qd.copy()
+    assert np.linalg.norm(chain.fk(f.q).position_m - goal.position_m) < 1e-3
+
+
+def test_unreachable_target_is_refused_and_kept() -> None:
+    f, _ = make()
+    before = f.q_target.copy()
+    assert not f.set_target(Pose(np.array([4.0, 0.0, 0.0]), np.eye(3)), np.zeros(6))
+    assert np.array_equal(f.q_target, before)
