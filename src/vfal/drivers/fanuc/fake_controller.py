@@ -173,6 +173,7 @@ class FakeController:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind((self.config.host, self.config.port))
         self._sock.setblocking(False)
+        self._port = int(self._sock.getsockname()[1])
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
@@ -195,7 +196,7 @@ class FakeController:
 
     @property
     def port(self) -> int:
-        return int(self._sock.getsockname()[1])
+        return self._port
 
     @property
     def address(self) -> tuple[str, int]:

@@ -1,0 +1,219 @@
+"""The cell file: which controller, which F/T sensor, which tool, which safety limits.
+
+Schema (every field, unit and meaning in docs/hardware.md; example: examples/cell_fake.yaml)::
+
+    name: fake-cell
+    controller:
+      host: 127.0.0.1          # controller IP (a literal; the only host anything is sent to)
+      port: 60015              # Stream Motion UDP port
+      rmi_port: 16001          # RMI TCP port (FRC_Connect)
+      use_rmi: true            # launch STREAM_MOTN over RMI before streaming
+      command_mode: joint      # or cartesian, for the whole session
+      start_move: 3            # commands buffered before motion starts
+    ft:
+      source: stream_motion    # stream_motion | netft | none
+    tool:
+      T_flange_tool: {xyz_m: [0, 0, 0.2], rpy_deg: [0, 0, 0]}
+    safety: {...}              # vfal.safety.SafetyConfig
+
+:func:`load_cell` reads and validates it; a bad file raises :class:`CellFileError` naming the
+file, the field, the value and what is allowed, before anything is opened or sent.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from vfal.drivers.fanuc.rmi import RMI_PORT, RMIConfig
+from vfal.drivers.fanuc.stream_motion.client import STREAM_MOTION_PORT, StreamMotionConfig
+from vfal.drivers.ft.mounting import SensorMounting
+from vfal.drivers.ft.netft import RDT_PORT, NetFTConfig
+from vfal.drivers.pose_config import PoseConfig
+from vfal.safety import SafetyConfig
+
+
+class CellFileError(ValueError):
+    """A cell file that cannot be used; the message lists every problem."""
+
+
+def _ip(v: str) -> str:
+    try:
+        return str(ipaddress.ip_address(v))
+    except ValueError as e:
+        raise ValueError(f"{v!r} is not an IP address literal (no name lookups)") from e
+
+
+class ControllerSection(BaseModel):
+    """The FANUC controller.
+
+    Attributes:
+        host: Controller IP address.
+        port: Stream Motion UDP port (60015 on a real controller).
+        rmi_port: RMI TCP port (16001 on a real controller).
+        use_rmi: Launch STREAM_MOTN over RMI before streaming (else it must already run).
+        command_mode: ``joint`` or ``cartesian``.
+        start_move: Commands buffered before motion starts [1, 9] (8 ms each).
+        limit_margin: Fraction of the controller's threshold tables used (0, 1].
+        T_userframe_base: Robot base in the controller's active user frame (Cartesian mode).
+        T_tool_utool: The controller's active UTOOL in the project's tool frame.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    host: str
+    port: int = Field(default=STREAM_MOTION_PORT, ge=1, le=65535)
+    rmi_port: int = Field(default=RMI_PORT, ge=1, le=65535)
+    use_rmi: bool = True
+    command_mode: Literal["joint", "cartesian"] = "joint"
+    start_move: int = Field(default=3, ge=1, le=9)
+    limit_margin: float = Field(default=0.95, gt=0.0, le=1.0)
+    T_userframe_base: PoseConfig = PoseConfig()
+    T_tool_utool: PoseConfig = PoseConfig()
+
+    @field_validator("host")
+    @classmethod
+    def _host(cls, v: str) -> str:
+        return _ip(v)
+
+    def stream_motion(self, *, request_force: bool) -> StreamMotionConfig:
+        return StreamMotionConfig(
+            host=self.host,
+            port=self.port,
+            command_mode=self.command_mode,
+            start_move=self.start_move,
+            limit_margin=self.limit_margin,
+            request_force=request_force,
+            T_userframe_base=self.T_userframe_base,
+            T_tool_utool=self.T_tool_utool,
+        )
+
+    def rmi(self) -> RMIConfig:
+        return RMIConfig(host=self.host, port=self.rmi_port)
+
+
+class FTSection(BaseModel):
+    """The wrist force/torque sensor.
+
+    Attributes:
+        source: ``stream_motion`` (status type 204), ``netft`` (ATI RDT) or ``none``.
+        host: Net F/T IP address (``netft`` only).
+        port: Net F/T RDT UDP port.
+        counts_per_force: Net F/T calibration [counts/N].
+        counts_per_torque: Net F/T calibration [counts/(N m)].
+        sample_rate_hz: Net F/T RDT rate set on the sensor [Hz].
+        T_tool_sensor: Sensor frame in the tool frame.
+        sign: +1 if the sensor reports the environment's push on the tool, -1 if the reaction.
+        zero_window: Samples averaged by zero().
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    source: Literal["stream_motion", "netft", "none"] = "stream_motion"
+    host: str | None = None
+    port: int = Field(default=RDT_PORT, ge=1, le=65535)
+    counts_per_force: float = Field(default=1_000_000.0, gt=0.0)
+    counts_per_torque: float = Field(default=1_000_000.0, gt=0.0)
+    sample_rate_hz: float = Field(default=1000.0, gt=0.0, le=7000.0)
+    T_tool_sensor: PoseConfig = PoseConfig()
+    sign: Literal[1, -1] = 1
+    zero_window: int = Field(default=25, ge=1, le=10_000)
+
+    @field_validator("host")
+    @classmethod
+    def _host(cls, v: str | None) -> str | None:
+        return None if v is None else _ip(v)
+
+    @model_validator(mode="after")
+    def _netft_needs_host(self) -> FTSection:
+        if self.source == "netft" and self.host is None:
+            raise ValueError("source netft needs ft.host (the sensor's IP address)")
+        return self
+
+    def mounting(self) -> SensorMounting:
+        return SensorMounting(self.T_tool_sensor.to_pose(), float(self.sign))
+
+    def netft(self) -> NetFTConfig:
+        if self.host is None:
+            raise ValueError("ft.host is not set")
+        return NetFTConfig(
+            host=self.host,
+            port=self.port,
+            counts_per_force=self.counts_per_force,
+            counts_per_torque=self.counts_per_torque,
+            sample_rate_hz=self.sample_rate_hz,
+        )
+
+
+class ToolSection(BaseModel):
+    """The tool.
+
+    Attributes:
+        T_flange_tool: Tool centre point (tip of the held nut, +z = insertion direction)
+            relative to the URDF flange frame of crx10ia_l.yaml.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    T_flange_tool: PoseConfig = PoseConfig()
+
+
+class CellConfig(BaseModel):
+    """A whole cell. See the module docstring and docs/hardware.md."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    name: str = Field(min_length=1)
+    controller: ControllerSection
+    ft: FTSection = FTSection()
+    tool: ToolSection = ToolSection()
+    safety: SafetyConfig = SafetyConfig()
+
+    def addresses(self) -> list[tuple[str, int, str]]:
+        """Every (host, port, protocol) a driver built from this cell may send to."""
+        out = [(self.controller.host, self.controller.port, "udp")]
+        if self.controller.use_rmi:
+            out.append((self.controller.host, self.controller.rmi_port, "tcp"))
+        if self.ft.source == "netft" and self.ft.host is not None:
+            out.append((self.ft.host, self.ft.port, "udp"))
+        return out
+
+
+def _describe(e: ValidationError) -> list[str]:
+    lines = []
+    for err in e.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown field"
+        lines.append(f"  {loc} = {err.get('input')!r}: {msg}")
+    return lines
+
+
+def cell_from_dict(data: Any, source: str = "<dict>") -> CellConfig:
+    if not isinstance(data, dict):
+        raise CellFileError(
+            f"{source}: expected a mapping at the top level, got {type(data).__name__}"
+        )
+    try:
+        return CellConfig.model_validate(data)
+    except ValidationError as e:
+        raise CellFileError("\n".join([f"{source}: invalid cell file", *_describe(e)])) from e
+
+
+def load_cell(path: str | Path) -> CellConfig:
+    """Reads and validates a cell file; raises :class:`CellFileError` on any problem."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise CellFileError(f"{p}: cannot read: {e}") from e
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise CellFileError(f"{p}: not valid YAML: {e}") from e
+    return cell_from_dict(data, str(p))

@@ -1,0 +1,87 @@
+"""Driver commands (registered on the main ``vfal`` app by the integrator).
+
+Examples:
+    vfal fake-controller --port 60015
+    vfal fake-controller --port 60015 --rmi-port 16001 --require-program --force
+    python -m vfal.drivers.cli fake-controller --port 0 --seconds 5 --summary-json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import typer
+
+from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig
+from vfal.drivers.fanuc.rmi import FakeRMIServer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
+
+
+@app.callback()
+def _drivers() -> None:
+    """Hardware drivers and their fakes."""
+
+
+@app.command("fake-controller")
+def fake_controller(
+    port: int = typer.Option(60015, help="Stream Motion UDP port on 127.0.0.1 (0: any free)."),
+    host: str = typer.Option("127.0.0.1", help="Loopback address to bind (127.0.0.0/8 only)."),
+    rmi_port: int | None = typer.Option(None, help="Also serve RMI (TCP) on this port."),
+    require_program: bool = typer.Option(
+        False, help="Ignore start packets until STREAM_MOTN is launched over RMI."
+    ),
+    force: bool = typer.Option(False, help="Send status type 204 (zero force)."),
+    seconds: float | None = typer.Option(None, help="Stop after this long (default: Ctrl-C)."),
+    summary_json: bool = typer.Option(False, help="Print a JSON summary on exit."),
+) -> None:
+    """Runs the fake FANUC controller (Stream Motion, optionally RMI) on loopback.
+
+    Example: vfal fake-controller --port 60015 --rmi-port 16001
+    """
+    if seconds is not None and seconds <= 0:
+        raise typer.BadParameter(f"{seconds} must be > 0", param_hint="--seconds")
+    # The fake's tick thread and its socket handling share one interpreter; a short GIL
+    # switch interval keeps its 8 ms cadence (this process runs nothing else).
+    sys.setswitchinterval(0.0005)
+    try:
+        cfg = FakeControllerConfig(
+            host=host, port=port, require_program=require_program, force_in_status=force
+        )
+        fake = FakeController(cfg)
+    except (ValueError, OSError) as e:
+        raise typer.BadParameter(str(e), param_hint="--host/--port") from e
+    rmi = FakeRMIServer(fake, rmi_port) if rmi_port is not None else None
+    where = f"{host}:{fake.port}" + (f", RMI on {host}:{rmi.port}" if rmi else "")
+    typer.echo(f"fake controller on {where}", err=True)
+    fake.start()
+    if rmi is not None:
+        rmi.__enter__()
+    try:
+        deadline = None if seconds is None else time.monotonic() + seconds
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if rmi is not None:
+            rmi.__exit__(None, None, None)
+        fake.close()
+    if summary_json:
+        summary = {
+            "port": fake.port,
+            "sessions": fake.sessions,
+            "statuses_sent": fake.statuses_sent,
+            "commands_received": fake.commands_received,
+            "alarms": [
+                {"code": a.code, "message": a.message, "time_s": a.time_s} for a in fake.alarms
+            ],
+            "stalls": fake.stalls,
+        }
+        typer.echo(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    app()
