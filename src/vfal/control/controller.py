@@ -410,9 +410,9 @@ class VFALController:
         m, ins = c.method, c.insertion
         RN, NT, tN = self._N_R, self._N_RT, self._N_t
         R_rel = NT.dot(T_tool.rotation)
-        p = np.empty(6)
-        p[:3] = NT.dot(T_tool.position_m - tN) * _M_TO_MM
-        p[3:] = log_so3(R_rel) * _RAD_TO_DEG
+        p = np.concatenate(
+            (NT.dot(T_tool.position_m - tN) * _M_TO_MM, log_so3(R_rel) * _RAD_TO_DEG)
+        )
         F = F_tool.reshape(2, 3).dot(R_rel.T).reshape(6)  # force and torque, tool -> N
 
         if fresh_force:
@@ -433,9 +433,12 @@ class VFALController:
             v_ref = self._v_pre
         target_dz_mm = float(RN[:, 2].dot(v_ref[:3])) * (T_dec * _M_TO_MM)
         if pred is not None:
-            p_t = np.empty(6)
-            p_t[:3] = NT.dot(pred.position_m - tN) * _M_TO_MM
-            p_t[3:] = log_so3(NT.dot(pred.rotation)) * _RAD_TO_DEG
+            p_t = np.concatenate(
+                (
+                    NT.dot(pred.position_m - tN) * _M_TO_MM,
+                    log_so3(NT.dot(pred.rotation)) * _RAD_TO_DEG,
+                )
+            )
         else:
             p_t = p.copy()
         # Along z the regulariser's target is the insertion progress itself, not the entry

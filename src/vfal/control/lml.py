@@ -171,7 +171,10 @@ class LinearForceModel:
         # (x_i y_j + y_i x_j is the same sum either way round; k_i k_j = k_j k_i).
         X = outer(gain, Sw)
         k = gain * math.sqrt(c)
-        self.Sigma = Sm - (X + X.T) + outer(k, k)
+        X += X.T  # one sum per element pair, so the result stays exactly symmetric
+        Sm -= X
+        Sm += outer(k, k)
+        self.Sigma = Sm
 
 
 def _state(s: ArrayLike) -> FloatArray:
