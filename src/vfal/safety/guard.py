@@ -174,8 +174,8 @@ class SafetyLayer:
 
     def command(self, T_base_tool_target: Pose, twist_base_tool_terminal: FloatArray) -> None:
         """Applies the rules of the module docstring and forwards one set-point."""
-        measured = self.__backend.tool_state()
         if self._pos is None:
+            measured = self.__backend.tool_state()
             self._pos = TrackerState.at_rest(measured.T_base_tool.position_m)
             self._rot = TrackerState.at_rest(np.zeros(3))
             self._R_sp = measured.T_base_tool.rotation.copy()

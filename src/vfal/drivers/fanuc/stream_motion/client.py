@@ -212,6 +212,15 @@ class StreamMotionClient:
         self._meas_stamp_ms: int | None = None
         self._status_time_s = 0.0
         self._forces: deque[ForceSample] = deque(maxlen=1024)
+        spec = chain.spec
+        # No point of the arm is farther than this from any joint axis: bounds the TCP speed
+        # by sum(|qdot_i|) * reach without a Jacobian (a TCP limit that cannot bind is skipped).
+        self._reach_bound_m = (
+            sum(float(np.linalg.norm(j.origin_m)) for j in spec.joints)
+            + float(np.linalg.norm(spec.flange_offset_m))
+            + float(np.linalg.norm(chain.T_flange_tool.position_m))
+        )
+        self._tool_cache: tuple[int, ToolState] | None = None
         self._data_style = (
             pk.JOINT_DATA_STYLE if config.command_mode == "joint" else pk.CARTESIAN_DATA_STYLE
         )
@@ -251,9 +260,11 @@ class StreamMotionClient:
         if not ik.converged:
             self.stats.ik_failures += 1
             return
-        J = self.chain.jacobian(ik.q)
-        damping = 1e-3  # [m or rad], as solve_ik's: bounded joint rates near singularities
-        qdot_ff = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), twist)
+        qdot_ff = np.zeros(self._n)
+        if np.any(twist != 0.0):
+            J = self.chain.jacobian(ik.q)
+            damping = 1e-3  # [m or rad], as solve_ik's: bounded joint rates near singularities
+            qdot_ff = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), twist)
         with self._lock:
             self._q_target = ik.q
             self._qdot_ff = qdot_ff
@@ -277,10 +288,15 @@ class StreamMotionClient:
         twist from the joint-angle difference of the last two statuses."""
         with self._lock:
             q, qdot, t = self._q_meas, self._qdot_meas.copy(), self._meas_time_s
+            n = self.stats.statuses
         if q is None:
             raise StreamMotionError("no status received yet: call connect() and start() first")
+        if self._tool_cache is not None and self._tool_cache[0] == n:
+            return self._tool_cache[1]
         T = self.chain.fk(q)
-        return ToolState(t, T, self.chain.jacobian(q) @ qdot)
+        state = ToolState(t, T, self.chain.jacobian(q) @ qdot)
+        self._tool_cache = (n, state)
+        return state
 
     # ----------------------------------------------------------------- extra accessors
 
@@ -567,10 +583,11 @@ class StreamMotionClient:
             )
             # Scale the joint velocity so that the TCP's stays under the soft cap; the
             # velocity loop does not overshoot v_des, so the hard cap below is a last resort.
-            tcp_des = float(np.linalg.norm(self.chain.jacobian(prev.position)[:3] @ v_des))
             soft_cap = self._tcp_cap_m_s * TCP_SOFT_CAP_FRACTION
-            if tcp_des > soft_cap:
-                v_des = v_des * (soft_cap / tcp_des)
+            if float(np.sum(np.abs(v_des))) * self._reach_bound_m > soft_cap:
+                tcp_des = float(np.linalg.norm(self.chain.jacobian(prev.position)[:3] @ v_des))
+                if tcp_des > soft_cap:
+                    v_des = v_des * (soft_cap / tcp_des)
             nxt = velocity_step(prev, v_des, lim, self._dt_s, self.config.tau_velocity_s)
             if self._tcp_speed_m_s(prev.position, nxt.position) > self._tcp_cap_m_s:
                 self.stats.tcp_speed_interventions += 1
@@ -588,6 +605,9 @@ class StreamMotionClient:
         return self.limits.tcp_speed_m_s * self.config.limit_margin
 
     def _tcp_speed_m_s(self, q0: FloatArray, q1: FloatArray) -> float:
+        bound = float(np.sum(np.abs(q1 - q0))) * self._reach_bound_m / self._dt_s
+        if bound <= self._tcp_cap_m_s:
+            return bound
         p0 = self.chain.fk(q0).position_m
         p1 = self.chain.fk(q1).position_m
         return float(np.linalg.norm(p1 - p0)) / self._dt_s
