@@ -272,7 +272,7 @@ class VFALController:
         self._last = cmd
         return ControlCommand(
             Pose(cmd.position_m, cmd.rotation),
-            cmd.twist,
+            cmd.twist.copy(),  # the caller's own: some twists are held state (v_pre)
             new_stage,
             frozenset(events),
             StepInfo(

@@ -82,7 +82,7 @@ class TargetPrediction(NamedTuple):
     Attributes:
         position_m: (3,) hole origin [m].
         rotation: (3, 3) R_base_hole.
-        twist: (6,) [v m/s, w rad/s] of the hole.
+        twist: (6,) [v m/s, w rad/s] of the hole (read-only: shared until the next estimate).
     """
 
     position_m: FloatArray
@@ -163,6 +163,8 @@ class TargetFilter:
     def reset(self) -> None:
         """Forget the target (keeps the counters)."""
         self._belief: _Belief | None = None
+        self._twist_of: _Belief | None = None
+        self._twist = np.zeros(6)
         self._R_ref = np.eye(3)
         self._records: list[_Record] = []
         self._snapshots: list[_Belief] = []  # belief after each record
@@ -207,12 +209,14 @@ class TargetFilter:
         b = self._belief
         if b is None:
             raise RuntimeError("TargetFilter.predict: no estimate accepted yet")
-        dt = t_s - b.t_s
-        x = b.x + b.v * dt
-        twist = np.empty(6)
-        twist[:3] = b.v[:3]
-        twist[3:] = self._R_ref.dot(b.v[3:])
-        return TargetPrediction(x[:3], self._R_ref.dot(exp_so3(x[3:])), twist)
+        if self._twist_of is not b:  # the twist changes only when an estimate is folded in
+            twist = np.empty(6)
+            twist[:3] = b.v[:3]
+            twist[3:] = self._R_ref.dot(b.v[3:])
+            twist.setflags(write=False)
+            self._twist, self._twist_of = twist, b
+        x = b.x + b.v * (t_s - b.t_s)
+        return TargetPrediction(x[:3], self._R_ref.dot(exp_so3(x[3:])), self._twist)
 
     def position_variance(self, t_s: float) -> FloatArray:
         """(3,) predicted variance of the hole position per base axis at ``t_s`` [m^2]."""
