@@ -188,7 +188,8 @@ class TargetFilter:
             self.n_lost += 1
             self._lost_flag_capture_s = max(self._lost_flag_capture_s, t_cap)
             return ObservationOutcome.LOST
-        if not obs.T_base_hole.is_finite():
+        T = obs.T_base_hole
+        if not math.isfinite(sum(T.position_m.tolist()) + sum(T.rotation.ravel().tolist())):
             return self._count_invalid()
         t_fold = t_cap if c.compensate_latency else t_avail
         if self._belief is None:
@@ -278,8 +279,8 @@ class TargetFilter:
         P11 = b.P11 + q * dt
         S = P00 + self._r
         innov = z - x
-        d2 = innov * innov / S
-        d2_pos, d2_rot = float(d2[:3].sum()), float(d2[3:].sum())
+        d2 = (innov * innov / S).tolist()
+        d2_pos, d2_rot = d2[0] + d2[1] + d2[2], d2[3] + d2[4] + d2[5]
         if d2_pos > self.config.gate_chi2 or d2_rot > self.config.gate_chi2:
             return _Belief(t_fold, x, b.v, P00, P01, P11, b.rejections + 1, b.nis_ema), False
         K0, K1 = P00 / S, P01 / S
