@@ -44,7 +44,8 @@ def test_ik_round_trip(chain: Chain) -> None:
         q_goal = q_true + rng.uniform(-0.2, 0.2, 6)
         res = solve_ik(chain, chain.fk(q_goal), q_true, max_iterations=200)
         assert res.converged
-        assert np.linalg.norm(pose_error(chain.fk(res.q), chain.fk(q_goal))) < 1e-6
+        e = pose_error(chain.fk(q_goal), chain.fk(res.q))
+        assert np.linalg.norm(e[:3]) < 1e-6 and np.linalg.norm(e[3:]) < 1e-5  # the tolerances
 
 
 def test_ik_reports_unreachable(chain: Chain) -> None:

@@ -157,6 +157,10 @@ class Kinematics(Protocol):
 
     def jacobian(self, q: ArrayLike) -> FloatArray: ...
 
+    def fk_jacobian(self, q: ArrayLike) -> tuple[Pose, FloatArray]:
+        """Both at once (one kinematics pass)."""
+        ...
+
 
 class Chain:
     """Kinematics of an :class:`ArmSpec` with a fixed tool ``T_flange_tool``.
@@ -206,20 +210,26 @@ class Chain:
 
     def jacobian(self, q: ArrayLike) -> FloatArray:
         """Geometric Jacobian (6, n) of the tool point: rows [v (3); w (3)] in the world frame."""
+        return self.fk_jacobian(q)[1]
+
+    def fk_jacobian(self, q: ArrayLike) -> tuple[Pose, FloatArray]:
         origins, axes, T = self.joint_frames(q)
         J = np.zeros((6, self.spec.n))
         for i, (o, a) in enumerate(zip(origins, axes, strict=True)):
             J[:3, i] = np.cross(a, T.position_m - o)
             J[3:, i] = a
-        return J
+        return T, J
 
 
 class IKResult(NamedTuple):
+    """q (n,) [rad]; the Jacobian (6, n) at the q where convergence was checked."""
+
     q: FloatArray
     converged: bool
     position_error_m: float
     rotation_error_rad: float
     iterations: int
+    jacobian: FloatArray
 
 
 def solve_ik(
@@ -228,8 +238,8 @@ def solve_ik(
     q_seed: ArrayLike,
     *,
     damping: float = 1e-3,
-    tol_position_m: float = 1e-7,
-    tol_rotation_rad: float = 1e-6,
+    tol_position_m: float = 1e-6,
+    tol_rotation_rad: float = 1e-5,
     max_iterations: int = 100,
     max_step_rad: float = 0.2,
 ) -> IKResult:
@@ -237,27 +247,26 @@ def solve_ik(
 
     Args:
         damping: Levenberg damping [m or rad]; keeps steps bounded near singularities.
+        tol_position_m, tol_rotation_rad: Convergence tolerances; 1 um and 10 urad are far
+            below the servo's tracking error and the sensor's resolution.
         max_step_rad: Largest joint change per iteration [rad].
     """
     lo, hi = chain.lower_rad, chain.upper_rad
     q = np.asarray(q_seed, dtype=np.float64).reshape(-1).copy()
     if q.shape != lo.shape:
         raise ValueError(f"q_seed: expected shape {lo.shape}, got {np.shape(q_seed)}")
-    e = np.zeros(6)
+    reg = damping**2 * np.eye(6)
     for it in range(1, max_iterations + 1):
-        e = pose_error(T_world_tool, chain.fk(q))
-        if np.linalg.norm(e[:3]) < tol_position_m and np.linalg.norm(e[3:]) < tol_rotation_rad:
-            return IKResult(q, True, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), it)
-        J = chain.jacobian(q)
-        dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
+        T, J = chain.fk_jacobian(q)
+        e = pose_error(T_world_tool, T)
+        ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if ep < tol_position_m and er < tol_rotation_rad:
+            return IKResult(q, True, ep, er, it, J)
+        dq = J.T @ np.linalg.solve(J @ J.T + reg, e)
         # Bounded steps: an IK call far from its seed must not jump across configurations.
         scale = max(1.0, float(np.max(np.abs(dq))) / max_step_rad)
         q = np.clip(q + dq / scale, lo, hi)
-    e = pose_error(T_world_tool, chain.fk(q))
-    ok = bool(
-        np.linalg.norm(e[:3]) < tol_position_m * 10
-        and np.linalg.norm(e[3:]) < tol_rotation_rad * 10
-    )
-    return IKResult(
-        q, ok, float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])), max_iterations
-    )
+    T, J = chain.fk_jacobian(q)
+    e = pose_error(T_world_tool, T)
+    ep, er = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+    return IKResult(q, ep < tol_position_m and er < tol_rotation_rad, ep, er, max_iterations, J)

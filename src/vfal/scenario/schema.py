@@ -17,7 +17,9 @@ NonNegFloat = Annotated[float, Field(ge=0)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
+    )
 
 
 class Range(_Strict):
@@ -129,6 +131,7 @@ class NutConfig(_Strict):
     """A Christmas-tree pushnut: core, fins, tip and head. Ranges are drawn per trial."""
 
     kind: NutKind = "cylinder"
+    """cylinder (8 fins, 1D experiments) or cross_fin (smaller fins, 3D experiments)."""
 
     @model_validator(mode="before")
     @classmethod
@@ -142,13 +145,17 @@ class NutConfig(_Strict):
     fins: Annotated[int, Field(ge=1, le=20)] = 8
     """Number of fins; each gives one axial force peak (paper: 8 for the cylinder nut)."""
     fin_pitch_mm: PositiveFloat = 1.8
+    """Axial distance between fins [mm] (typical 6-7 mm fir-tree fasteners: 1.5-2 mm)."""
     core_radius_mm: PositiveFloat = 3.2
+    """Radius of the solid core between the fins [mm]; collides with the bore."""
     fin_radius_mm: PositiveFloat = 4.5
     """Outer radius of a fin [mm]; interference with the hole drives the peaks."""
     fin_cone_length_mm: PositiveFloat = 1.2
+    """Axial length of each fin's cone, narrow end toward the tip [mm]."""
     tip_length_mm: PositiveFloat = 3.0
     """Finless conical lead-in below the first fin [mm]."""
     tip_radius_mm: PositiveFloat = 1.0
+    """Radius of the pointed end of the lead-in [mm]."""
     fin_peak_force_n: Range = _range(8.0, 14.0)
     """Axial force at a fin's widest point passing the hole's edge, aligned [N]."""
     fin_friction_force_n: Range = _range(1.0, 2.0)
@@ -162,6 +169,7 @@ class NutConfig(_Strict):
     lateral_release_force_n: PositiveFloat = 40.0
     """Lateral load at which a passed fin's retention falls to zero [N]."""
     head_half_size_mm: PositiveFloat = 6.0
+    """Half the side of the square head that seats on the panel [mm]."""
 
 
 class HoleConfig(_Strict):
@@ -170,8 +178,11 @@ class HoleConfig(_Strict):
     radial_clearance_mm: Annotated[float, Field(gt=0, le=2)] = 0.3
     """Core-to-bore clearance [mm]; sets the hole radius as core_radius + clearance."""
     chamfer_mm: NonNegFloat = 0.8
+    """45-degree entry chamfer, radial and axial size [mm]."""
     panel_thickness_mm: PositiveFloat = 2.0
+    """Sheet the hole goes through [mm] (fir-tree fasteners: 1-3 mm panels)."""
     ring_segments: Annotated[int, Field(ge=8, le=64)] = 24
+    """Boxes per ring of the polygonal bore; 24 keeps the polygon within 0.03 mm of the circle."""
 
 
 BaseKind = Literal["fixed", "cable_1d", "motor_3d", "human_2d"]
@@ -181,14 +192,20 @@ class CableConfig(_Strict):
     """1D base on a linear track, pulled through an elastic cable."""
 
     speed_mm_s: NonNegFloat = 40.0
+    """Drive speed of the cable's far end [mm/s]; with the stock controller's lag it gives
+    the paper's 1-2 cm mismatch."""
     axis_world: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    """Track direction in the robot base frame (unit vector after normalisation)."""
     cable_stiffness_n_m: PositiveFloat = 600.0
     """Elastic drive cord [N/m]: a 3 N load stretches it 5 mm."""
     cable_damping_n_s_m: NonNegFloat = 15.0
+    """Damping of the cable [N s/m] (lightly damped elastic cord)."""
     track_friction_n: NonNegFloat = 1.5
     """Coulomb friction of the carriage on its track [N]."""
     track_viscous_n_s_m: NonNegFloat = 5.0
+    """Viscous drag of the carriage on its track [N s/m]."""
     carriage_mass_kg: PositiveFloat = 1.2
+    """Moving mass of the carriage and panel [kg]."""
     speed_jitter: Annotated[float, Field(ge=0, le=1)] = 0.1
     """Relative per-trial variation of the drive speed."""
 
@@ -197,7 +214,9 @@ class Segment(_Strict):
     """One leg of a piecewise-linear trajectory."""
 
     velocity_mm_s: tuple[float, float, float]
+    """Stage velocity during this leg [mm/s], world x y z."""
     duration_s: PositiveFloat
+    """How long the leg lasts [s]; the legs repeat."""
 
 
 class MotorConfig(_Strict):
@@ -208,11 +227,13 @@ class MotorConfig(_Strict):
         Segment(velocity_mm_s=(-15.0, 15.0, 3.0), duration_s=3.0),
         Segment(velocity_mm_s=(10.0, -20.0, -3.0), duration_s=3.0),
     )
+    """The legs of the trajectory, repeated; the default changes direction on every axis."""
     acceleration_mm_s2: PositiveFloat = 200.0
     """Stage acceleration at direction changes [mm/s^2]."""
     stiffness_n_m: PositiveFloat = 200000.0
     """Servo stiffness of a lead-screw stage [N/m]: stiff, as the paper says."""
     carriage_mass_kg: PositiveFloat = 2.0
+    """Moving mass of the stage's top and panel [kg]."""
     speed_scale: Range = _range(0.8, 1.2)
     """Per-trial scale of all segment velocities."""
     start_phase_s: Range = _range(0.0, 3.0)
@@ -223,31 +244,43 @@ class HumanConfig(_Strict):
     """2D base pushed by hand: smooth random velocity (Ornstein-Uhlenbeck)."""
 
     speed_rms_mm_s: NonNegFloat = 20.0
+    """RMS speed of the hand's random velocity per axis [mm/s]."""
     correlation_time_s: PositiveFloat = 1.0
+    """Correlation time of the hand's velocity [s]."""
     stiffness_n_m: PositiveFloat = 3000.0
     """Arm-and-hand impedance holding the base [N/m]."""
     carriage_mass_kg: PositiveFloat = 1.5
+    """Moving mass of the hand-held base [kg]."""
     max_excursion_mm: PositiveFloat = 80.0
+    """Soft bound on how far the hand wanders from the start [mm]."""
 
 
 class BaseConfig(_Strict):
     kind: BaseKind = "fixed"
+    """Which base: fixed, cable_1d, motor_3d or human_2d."""
     hole_position_m: tuple[float, float, float] = (0.62, 0.0, 0.10)
     """Hole entry centre in the robot base frame at t = 0 [m]."""
     cable: CableConfig = CableConfig()
+    """Used when kind is cable_1d."""
     motor: MotorConfig = MotorConfig()
+    """Used when kind is motor_3d."""
     human: HumanConfig = HumanConfig()
+    """Used when kind is human_2d."""
     start_offset_mm: Range = _range(-5.0, 5.0)
     """Per-trial offset of the base's start position along each moving axis [mm]."""
 
 
 class CameraConfig(_Strict):
     width_px: Annotated[int, Field(ge=16, le=4096)] = 320
+    """Image width [px]."""
     height_px: Annotated[int, Field(ge=16, le=4096)] = 240
+    """Image height [px]."""
     fovy_deg: Annotated[float, Field(gt=1, lt=179)] = 58.0
     """Vertical field of view [deg] (RealSense D435 depth: 58 deg)."""
     position_m: tuple[float, float, float] = (0.62, -0.55, 0.45)
+    """Camera centre in the robot base frame [m] (on a table stand beside the base)."""
     look_at_m: tuple[float, float, float] = (0.62, 0.0, 0.10)
+    """Point the optical axis passes through [m]."""
     rate_hz: Annotated[float, Field(gt=0, le=120)] = 20.0
     """Vision rate (paper: 20 Hz)."""
     depth_noise_m: NonNegFloat = 0.0005
@@ -259,17 +292,26 @@ class VisionConfig(_Strict):
     """Capture-to-availability latency of a pose estimate [s]: FoundationPose tracks at about
     32 Hz on an RTX 3090 (31 ms), plus transfer and segmentation."""
     position_noise_mm: NonNegFloat = 0.7
+    """Per-axis std of a pose estimate's position [mm] (the fast estimator's; to be fitted to
+    the CAD estimator's measured errors)."""
     rotation_noise_deg: NonNegFloat = 0.3
+    """Std of a pose estimate's rotation [deg]."""
     dropout_probability: Annotated[float, Field(ge=0, le=1)] = 0.02
+    """Chance a frame gives no estimate."""
 
 
 class OcclusionEvent(_Strict):
+    """An object passing between the camera and the base."""
+
     start_s: NonNegFloat
+    """When the occluder starts to block the camera's view of the base [s]."""
     duration_s: PositiveFloat
+    """How long the view stays blocked [s]."""
 
 
 class TrialConfig(_Strict):
     max_duration_s: PositiveFloat = 20.0
+    """A trial that has not ended by then fails with reason 'timeout' [s]."""
     approach_height_mm: PositiveFloat = 30.0
     """Start height of the nut tip above the hole [mm]."""
     start_lateral_error_mm: Range = _range(0.0, 0.0)
@@ -280,19 +322,34 @@ class Scenario(_Strict):
     """One simulated cell. See docs/scenarios.md for every field's unit, meaning and source."""
 
     name: str
+    """Scenario name (shown in results)."""
     description: str = ""
+    """One line on what the scenario is."""
     seed: Annotated[int, Field(ge=0)] = 0
+    """Default trial seed; a trial's seed fixes the base trajectory, the nut's draws and the
+    noise."""
     physics: PhysicsConfig = PhysicsConfig()
+    """MuJoCo stepping and contact."""
     controller: ArmControllerConfig = ArmControllerConfig()
+    """The arm's industrial position controller."""
     sensor: SensorConfig = SensorConfig()
+    """The wrist force/torque sensor."""
     gripper: GripperConfig = GripperConfig()
+    """The compliant TPU gripper holding the nut."""
     nut: NutConfig = NutConfig()
+    """The pushnut."""
     hole: HoleConfig = HoleConfig()
+    """The hole in the base's panel."""
     base: BaseConfig = BaseConfig()
+    """The base and its motion."""
     camera: CameraConfig = CameraConfig()
+    """The table-mounted RGB-D camera."""
     vision: VisionConfig = VisionConfig()
+    """Pose-estimate timing and errors."""
     occlusions: tuple[OcclusionEvent, ...] = ()
+    """Objects passing between camera and base."""
     trial: TrialConfig = TrialConfig()
+    """The trial's start and limits."""
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:

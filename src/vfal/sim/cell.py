@@ -17,6 +17,7 @@ sensor is sampled at its own rate (250 Hz, twice per period). No Python runs per
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -85,10 +86,17 @@ class MujocoKinematics:
         )
 
     def jacobian(self, q: ArrayLike) -> FloatArray:
+        return self.fk_jacobian(q)[1]
+
+    def fk_jacobian(self, q: ArrayLike) -> tuple[Pose, FloatArray]:
         self._set(q)
         mujoco.mj_comPos(self.m, self.d)
         mujoco.mj_jacSite(self.m, self.d, self._jp, self._jr, self.sid)
-        return np.vstack([self._jp[:, :6], self._jr[:, :6]])
+        T = Pose(self.d.site_xpos[self.sid].copy(), self.d.site_xmat[self.sid].reshape(3, 3).copy())
+        J = np.empty((6, 6))
+        J[:3] = self._jp[:, :6]
+        J[3:] = self._jr[:, :6]
+        return T, J
 
 
 @dataclass
@@ -271,6 +279,7 @@ class SimCell:
         self.robot._reset(T_start)
         mujoco.mj_forward(m, d)
         self._steps = 0
+        self.physics_wall_s = 0.0  # wall time spent inside mj_step (benchmarks/sim_speed.py)
         self.ejected = False
         self.jammed = False
         self.max_penetration_m = 0.0
@@ -330,7 +339,9 @@ class SimCell:
         self._update_fins()
         self._payload_terms()
         for _ in range(self.n_samples):
+            t0 = time.perf_counter()
             mujoco.mj_step(m, d, nstep=self.n_substeps)
+            self.physics_wall_s += time.perf_counter() - t0
             self._steps += self.n_substeps
             if d.ncon:
                 pen = -float(np.min(d.contact.dist[: d.ncon]))

@@ -143,7 +143,22 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
         f'rgba="0.95 0.95 0.9 1" {_VISUAL}/>'
         for z in geo.fin_offsets_m
     )
+    # The conical lead-in collides as a row of spheres inscribed in the cone (sphere-box tests
+    # are the cheapest narrowphase; a convex mesh costs a GJK run per nearby panel box per
+    # step). Consecutive spheres overlap, so the envelope's scallops are under 0.05 mm.
+    tip_r = nut.tip_radius_mm * MM
+    n_sph = 6
+    tip_spheres = ""
+    for k in range(n_sph):
+        # Sphere k touches the cone's flank; its centre slides up the axis as its radius grows.
+        frac = k / (n_sph - 1)
+        r_k = tip_r + (core_r - tip_r) * frac
+        z_k = r_k if k == 0 else min(tip_len * frac + 0.2 * r_k, tip_len)
+        tip_spheres += (
+            f'<geom name="nut_tip_{k}" type="sphere" size="{r_k:.6g}" pos="0 0 {-z_k:.6g}" {_NUT}/>'
+        )
     tag_x = 0.035
+
     # The head seats on four small spheres on its underside: sphere-box contacts are exact and
     # few, where a flat box on the panel's many boxes gives hundreds of contacts and spurious
     # edge penetration.
@@ -173,7 +188,8 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
     <joint name="grip_ry" type="hinge" axis="0 1 0" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}"/>
     <joint name="grip_rz" type="hinge" axis="0 0 1" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}"/>
     <site name="nut_tip" pos="0 0 0" size="0.001"/>
-    <geom name="nut_tip" type="mesh" mesh="nut_tip_cone" {_NUT} rgba="0.95 0.95 0.9 1"/>
+    <geom type="mesh" mesh="nut_tip_cone" {_VISUAL} rgba="0.95 0.95 0.9 1"/>
+    {tip_spheres}
     <geom name="nut_core" type="capsule" fromto="0 0 {-tip_len:.6g} 0 0 {head_z - 0.5 * MM:.6g}" size="{core_r:.6g}" {_NUT} rgba="0.95 0.95 0.9 1"/>
     <geom name="nut_head" type="box" size="{hh:.6g} {hh:.6g} {0.75 * MM:.6g}" pos="0 0 {head_z - 0.75 * MM:.6g}" {_VISUAL} rgba="0.9 0.9 0.85 1"/>
     {head_feet}

@@ -65,6 +65,7 @@ class ReferenceFilter:
         self.j_max = np.asarray(jerk_limit_rad_s3, float)
         self.tcp_cap = float(tcp_speed_cap_m_s)
         self.n = int(self.v_max.shape[0])
+        self._reg = (1e-4) ** 2 * np.eye(6)  # 0.1 mm damping keeps J^+ bounded near singularity
         self._otg = Ruckig(self.n, control_period_s)
         self._inp = InputParameter(self.n)
         self._out = OutputParameter(self.n)
@@ -91,9 +92,8 @@ class ReferenceFilter:
         res = solve_ik(self.chain, T_world_tool, self.q_target, max_iterations=8)
         if not res.converged or not np.all(np.isfinite(res.q)):
             return False
-        J = self.chain.jacobian(res.q)
-        damp = 1e-4  # [m] keeps the pseudo-inverse bounded near singular poses
-        qd = J.T @ np.linalg.solve(J @ J.T + damp**2 * np.eye(6), np.asarray(twist_world, float))
+        J = res.jacobian
+        qd = J.T @ np.linalg.solve(J @ J.T + self._reg, np.asarray(twist_world, float))
         self.q_target = res.q
         self.qd_target = np.clip(qd, -self.v_max, self.v_max)
         return True
