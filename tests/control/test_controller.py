@@ -232,3 +232,15 @@ def test_wrench_sign_convention_of_the_cell() -> None:
     cell.tool = Pose(cell.hole(0.0).position_m + np.array([0.0, 0.0, -1e-3]), cell.tool.rotation)
     assert cell.wrench().wrench_tool[2] < 0.0  # 1 mm into the hole (base -z): pushing in
     assert math.isclose(cell.offset_in_hole()[2], 1e-3)
+
+
+def test_insertion_advances_at_the_capped_speed_relative_to_the_hole() -> None:
+    v = np.array([0.01, 0.0, 0.0])
+    records = run_closed_loop(
+        VFALController(method_config("vfal")), SyntheticCell(hole_velocity_m_s=v)
+    )
+    depth = np.array([r.offset_in_hole_m[2] for r in records if r.cmd.stage is Stage.INSERT])
+    step = method_config("vfal").insertion.insert_speed_m_s * 0.008
+    # The z normalisation: every decision goes one insertion step deeper relative to the moving
+    # hole (the prior always asks to go deeper); 1 % covers the tilt the rotation control adds.
+    np.testing.assert_allclose(np.diff(depth)[1:], step, rtol=0.01)
