@@ -3,5 +3,5 @@
 source "$(dirname "$0")/_venv.sh"
 .venv/bin/ruff check src tests benchmarks
 .venv/bin/ruff format --check src tests benchmarks
-.venv/bin/mypy src/vfal --exclude 'src/vfal/sim/'
+.venv/bin/mypy src/vfal
 .venv/bin/python -m pytest -q -n 2 "$@"

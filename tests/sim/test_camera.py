@@ -1,7 +1,5 @@
 """The RGB-D camera: intrinsics and depth agree with the scene's geometry."""
 
-import os
-
 import numpy as np
 import pytest
 
@@ -13,7 +11,6 @@ pytestmark = pytest.mark.render
 
 @pytest.fixture(scope="module")
 def cell() -> SimCell:
-    os.environ.setdefault("MUJOCO_GL", "egl")
     return SimCell(load_scenario("fixed"), seed=0)
 
 

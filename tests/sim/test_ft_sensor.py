@@ -14,8 +14,8 @@ def cell() -> SimCell:
 
 
 def hold(cell: SimCell, seconds: float) -> None:
-    """Holds the start pose; the servo keeps the arm still."""
-    T = cell.robot.tool_state().T_base_tool
+    """Holds the trial's start pose; the servo keeps the arm still."""
+    T = cell.robot.last_target
     t_end = cell.now_s() + seconds
     while cell.now_s() < t_end - 1e-9:
         cell.robot.command(T, np.zeros(6))

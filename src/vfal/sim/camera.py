@@ -10,7 +10,6 @@ that see nothing are 0.
 from __future__ import annotations
 
 import math
-import os
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -38,7 +37,6 @@ class SimCamera:
     """An :class:`~vfal.interfaces.RGBDCamera` rendering the cell's ``rgbd`` camera."""
 
     def __init__(self, cell: SimCell, width_px: int | None = None, height_px: int | None = None):
-        os.environ.setdefault("MUJOCO_GL", "egl")
         cfg = cell.scenario.camera
         self._cell = cell
         self._w = int(width_px or cfg.width_px)

@@ -58,9 +58,10 @@ class CellGeometry:
 
 def cell_geometry(scn: Scenario, arm: ArmSpec) -> CellGeometry:
     nut, hole = scn.nut, scn.hole
-    fin_offsets = (
-        nut.tip_length_mm + nut.fin_cone_length_mm + nut.fin_pitch_mm * np.arange(nut.fins)
-    ) * MM
+    fin_offsets: NDArray[np.float64] = np.asarray(
+        (nut.tip_length_mm + nut.fin_cone_length_mm + nut.fin_pitch_mm * np.arange(nut.fins)) * MM,
+        dtype=np.float64,
+    )
     head_depth = float(fin_offsets[-1] + hole.panel_thickness_mm * MM + 0.8 * nut.fin_pitch_mm * MM)
     length = scn.gripper.length_m
     T_flange_tool = arm.T_flange_toolplate @ Pose(np.array([0.0, 0.0, length]), np.eye(3))
