@@ -30,7 +30,7 @@ EXAMPLE_CELL = Path(__file__).resolve().parents[1] / "examples" / "cell_fake.yam
 BURNER = "while True: pass"
 
 
-def run(seconds: float, cpu_load: int, start_move: int) -> dict[str, object]:
+def run(seconds: float, cpu_load: int, start_move: int, spin_ms: float) -> dict[str, object]:
     cmd = [sys.executable, "-m", "vfal.drivers.cli", "fake-controller", "--port", "0"]
     cmd += ["--seconds", str(seconds + 10.0), "--summary-json"]
     fake = subprocess.Popen(
@@ -54,7 +54,7 @@ def run(seconds: float, cpu_load: int, start_move: int) -> dict[str, object]:
             client, cell.safety, chain=chain, q_seed_rad=client.joint_positions_rad()
         )
         T_hold = layer.tool_state().T_base_tool
-        clock = MonotonicClock()
+        clock = MonotonicClock(spin_s=spin_ms / 1000.0)
         dt = layer.control_period_s
         n = round(seconds / dt)
         late = np.zeros(n)
@@ -81,6 +81,7 @@ def run(seconds: float, cpu_load: int, start_move: int) -> dict[str, object]:
         "seconds": seconds,
         "cpu_load_processes": cpu_load,
         "start_move": start_move,
+        "spin_ms": spin_ms,
         "cycles": n,
         "packets_sent": st.packets_sent,
         "packets_received": st.packets_received,
@@ -104,13 +105,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0, help="streaming time [s]")
     ap.add_argument("--cpu-load", type=int, default=0, help="CPU-burning processes beside it")
     ap.add_argument("--start-move", type=int, default=3, help="commands buffered (1-9)")
+    ap.add_argument("--spin-ms", type=float, default=1.0, help="clock spin before a deadline")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
     if args.seconds <= 0 or args.cpu_load < 0:
         ap.error("--seconds must be > 0 and --cpu-load >= 0")
     # Driver threads share the interpreter with the loop; 0.5 ms GIL slices, as in the fake.
     sys.setswitchinterval(0.0005)
-    result = run(args.seconds, args.cpu_load, args.start_move)
+    result = run(args.seconds, args.cpu_load, args.start_move, args.spin_ms)
     if args.json:
         print(json.dumps(result))
     else:

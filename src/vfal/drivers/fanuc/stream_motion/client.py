@@ -66,7 +66,8 @@ TCP_SOFT_CAP_FRACTION = 0.85
 the jerk-limited velocity loop and the curvature of the joint-to-TCP map."""
 
 IK_MAX_ITERATIONS = 20
-"""A target this far from the previous one is refused rather than solved slowly."""
+"""IK iterations per :meth:`StreamMotionClient.command` (~0.7 ms each, in the caller's thread);
+a target not solved within them is refused and counted in ``ik_failures``."""
 
 _Reply = TypeVar("_Reply", pk.CapabilityPacket, pk.ThresholdResponse)
 
