@@ -25,6 +25,9 @@ import time
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# One core, as the figure is defined: no BLAS threads spinning beside the simulation.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from vfal.scenario import load_scenario
 from vfal.sim.camera import SimCamera
