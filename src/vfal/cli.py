@@ -79,6 +79,51 @@ def probe_cmd(
         typer.echo(f"{k:<{width}}  {shown}")
 
 
+@app.command("run")
+def run_cmd(
+    method: Annotated[
+        str, typer.Option(help="A method name (see vfal.control.method_names).")
+    ] = "vfal",
+    scenario: Annotated[str, typer.Option(help="Built-in scenario name or a YAML file.")] = "1d",
+    seed: Annotated[
+        int, typer.Option(help="Trial seed: fixes the base motion, the nut and the noise.", min=0)
+    ] = 0,
+    lambda_: Annotated[
+        float | None,
+        typer.Option("--lambda", help="Override lambda of a vision-regularised method.", min=0.0),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the trial's results line as JSON.")
+    ] = False,
+) -> None:
+    """Run one insertion trial of a method in the simulated cell.
+
+    Example: vfal run --method vfal --scenario 3d --seed 4 --json
+    """
+    from vfal.control import method_names
+
+    if method not in method_names():
+        _fail(f"unknown method '{method}': allowed values {method_names()}")
+    try:
+        scn = load_scenario(scenario)
+    except ScenarioError as err:
+        _fail(str(err))
+        return
+    from vfal.runtime import run_trial
+
+    try:
+        result = run_trial(scn, method, seed, lambda_reg=lambda_)
+    except ValueError as err:  # e.g. a lambda for a method without a regulariser
+        _fail(str(err))
+        return
+    line = result.to_json()
+    if as_json:
+        typer.echo(json.dumps(line))
+        return
+    for k, v in line.items():
+        typer.echo(f"{k:<15} {v}")
+
+
 def main() -> None:
     try:
         app()

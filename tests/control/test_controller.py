@@ -71,7 +71,10 @@ def test_vfal_follows_a_moving_hole_seen_late() -> None:
     # Terminal velocity of each contact cycle = the filter's hole velocity: converged to within
     # 1 mm/s (noise 0.3 mm at 20 Hz) once the filter has seen ~1 s of the motion.
     late = np.array([r.cmd.twist_base_tool_terminal[:3] for r in insert[len(insert) // 2 :]])
-    np.testing.assert_allclose(late.mean(axis=0), v, atol=1e-3)
+    # Laterally the hole's velocity; along the hole axis (world -z here) the hole's plus the
+    # insertion speed on cycles that go deeper, which the z normalisation makes all but a few.
+    np.testing.assert_allclose(late.mean(axis=0)[:2], v[:2], atol=1e-3)
+    assert -0.0051 <= late.mean(axis=0)[2] <= 0.0
 
 
 @pytest.mark.parametrize("kind", ["flagged_lost", "silent"])

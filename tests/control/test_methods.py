@@ -60,9 +60,14 @@ def test_force_only_methods_hold_the_pre_contact_velocity() -> None:
         assert cfg.method.terminal_velocity is TerminalVelocity.PRE_CONTACT
         _, insert = _insert_records(name, hole_velocity_m_s=v)
         twists = np.array([r.cmd.twist_base_tool_terminal for r in insert])
-        # One velocity for the whole contact stage: the filter's prediction at contact.
-        np.testing.assert_array_equal(twists, np.broadcast_to(twists[0], twists.shape))
-        np.testing.assert_allclose(twists[0][:3], v, atol=1e-3)
+        # One lateral velocity for the whole contact stage: the filter's prediction at
+        # contact; along the hole axis (world -z) the insertion speed is added while going in.
+        np.testing.assert_array_equal(
+            twists[:, :2], np.broadcast_to(twists[0, :2], (len(twists), 2))
+        )
+        np.testing.assert_allclose(twists[0][:2], v[:2], atol=1e-3)
+        speed = method_config(name).insertion.insert_speed_m_s
+        assert np.all((np.abs(twists[:, 2]) < 1e-9) | (np.abs(twists[:, 2] + speed) < 1e-3))
 
 
 def test_vision_decides_without_force() -> None:

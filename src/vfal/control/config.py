@@ -89,10 +89,12 @@ class TrackerConfig(_Frozen):
     k_vp_s: float = Field(0.016, ge=0.0, le=1.0)
     """K_vp: velocity lead added to the pose target [s] (chosen: two 8 ms cycles of the robot's
     interpolation delay)."""
-    k_pp: float = Field(0.2, ge=0.0, le=5.0)
-    """K_pp: pose-error overshoot gain [-] (chosen)."""
-    k_pv_per_s: float = Field(2.0, ge=0.0, le=100.0)
-    """K_pv: pose error to terminal velocity [1/s] (chosen: 0.5 s error time constant)."""
+    k_pp: float = Field(0.1, ge=0.0, le=5.0)
+    """K_pp: pose-error overshoot gain [-] (chosen; in the simulated cell larger values amplify
+    the 0.7 mm vision noise into mm-scale approach oscillations)."""
+    k_pv_per_s: float = Field(0.5, ge=0.0, le=100.0)
+    """K_pv: pose error to terminal velocity [1/s] (chosen: 2 s error time constant; 2 /s
+    oscillated in the simulated cell, whose controller already takes a terminal velocity)."""
     max_speed_m_s: float = Field(0.25, gt=0.0, le=2.0)
     """Rate limit of the commanded tool position during approach and lift [m/s] (chosen: the
     CRX's collaborative speed is 1 m/s; a quarter of it near a moving part)."""

@@ -463,7 +463,16 @@ class VFALController:
         p_new = p + u
         position = tN + RN.dot(p_new[:3] * (1.0 / _M_TO_MM))
         rotation = RN.dot(exp_so3(p_new[3:] * (1.0 / _RAD_TO_DEG)))
-        return PoseTarget(position, rotation, v_ref), lam, u
+        # Terminal velocity: the target's (paper), plus the insertion speed the z step asks for
+        # relative to it. A position controller with a response lag executes an offset from the
+        # current pose only partly within one cycle; without the insertion speed in its velocity
+        # reference it would creep (the z-speed normalisation would not hold).
+        twist = v_ref
+        dz_rel_mm = float(u[2]) - target_dz_mm
+        if dz_rel_mm != 0.0:
+            twist = v_ref.copy()
+            twist[:3] += RN[:, 2] * (dz_rel_mm / (T_dec * _M_TO_MM))
+        return PoseTarget(position, rotation, twist), lam, u
 
     def _motion_done(self, stage: Stage) -> bool:
         c = self.config

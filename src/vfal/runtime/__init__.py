@@ -1,0 +1,6 @@
+"""The runtime: drives a controller through the project's interfaces on a clock."""
+
+from vfal.runtime.trial import TrialResult, run_trial
+from vfal.runtime.vision import TruthPlusNoiseVision, VisionSource
+
+__all__ = ["TrialResult", "TruthPlusNoiseVision", "VisionSource", "run_trial"]

@@ -1,0 +1,146 @@
+"""One trial: a method drives the simulated cell from its start pose until it completes,
+fails, or runs out of time, on the simulated clock (deterministic, faster than real time).
+
+Rates (paper: Experiment Setup): the F/T sensor samples at 250 Hz and its samples are averaged
+per 8 ms control cycle (125 Hz); vision captures at 20 Hz and each estimate arrives after its
+latency. The controller never blocks on vision: synchronous variants emulate blocking inside
+the controller (they decide once per estimate), as the paper describes.
+
+Metrics (shared/reference/method_notes.md, Metrics): ``approached`` is contact reached (the
+approach stage succeeded); ``success`` is completion (Fz reached F_max) with at most one fin
+outside the hole; ``wrench_mse`` is the mean over contact-stage cycles of ||m * F||^2 with
+m = [1, 1, 0, 1, 1, 1]; ``force_mse`` (Fx^2 + Fy^2) and ``torque_mse`` (Tx^2 + Ty^2 + Tz^2)
+add up to it. Units N^2 and (N m)^2; the torque is about the tool tip.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vfal.control import VFALController, method_config
+from vfal.control.stages import Event, Stage
+from vfal.runtime.vision import TruthPlusNoiseVision
+from vfal.scenario import Scenario
+from vfal.spatial import average_wrench
+
+CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
+WRENCH_MASK = np.array([1.0, 1.0, 0.0, 1.0, 1.0, 1.0])
+
+
+@dataclass
+class TrialResult:
+    """One results line (``vfal run --json`` prints it; ``results.jsonl`` holds one per trial)."""
+
+    method: str
+    scenario: str
+    seed: int
+    lambda_: float | None
+    approached: bool
+    inserted: bool
+    success: bool
+    wrench_mse: float | None
+    force_mse: float | None
+    torque_mse: float | None
+    duration_s: float
+    failure_reason: str | None
+    recoveries: int
+    fins_outside: int
+    fin_peaks: int
+    contact_cycles: int
+    wall_s: float
+    events: dict[str, int] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["lambda"] = d.pop("lambda_")
+        return d
+
+
+def run_trial(
+    scenario: Scenario, method: str, seed: int, *, lambda_reg: float | None = None
+) -> TrialResult:
+    """Runs one trial. The seed fixes the base trajectory, the nut's draws and all noise, so
+    every method sees the same world for the same seed (paired trials)."""
+    from vfal.sim.cell import SimCell
+
+    wall0 = time.perf_counter()
+    cell = SimCell(scenario, seed)
+    cfg = method_config(method, lambda_reg=lambda_reg)
+    controller = VFALController(cfg)
+    vision = TruthPlusNoiseVision(scenario, cell, cell.rng_vision)
+    period = cell.robot.control_period_s
+    t_end = scenario.trial.max_duration_s
+    sq = []
+    events: dict[str, int] = {}
+    approached = False
+    completed_outside: int | None = None
+    stage = Stage.WAIT_TARGET
+    info = None
+    reason: str | None = None
+    while True:
+        now = cell.now_s()
+        if now >= t_end - 1e-9:
+            reason = "timeout"
+            break
+        w = average_wrench(cell.ft.read())
+        cmd = controller.step(now, cell.robot.tool_state(), w, vision.poll(now))
+        cell.robot.command(cmd.T_base_tool_target, cmd.twist_base_tool_terminal)
+        stage, info = cmd.stage, cmd.info
+        for e in cmd.events:
+            events[e.value] = events.get(e.value, 0) + 1
+        if Event.CONTACT in cmd.events:
+            approached = True
+        if Event.COMPLETE in cmd.events and completed_outside is None:
+            completed_outside = cell.truth().fins_outside
+        if stage in CONTACT_STAGES and w is not None:
+            sq.append((w.wrench_tool * WRENCH_MASK) ** 2)
+        if stage in (Stage.DONE, Stage.FAILED):
+            if stage is Stage.FAILED:
+                reason = (
+                    "retries_exhausted" if Event.RETRIES_EXHAUSTED.value in events else "failed"
+                )
+            break
+        cell.sleep_until(now + period)
+        if cell.ejected:
+            reason = "ejected"
+            break
+    truth = cell.truth()
+    inserted = completed_outside is not None and completed_outside <= 1
+    if completed_outside is not None and not inserted and reason is None:
+        reason = "fins_outside"
+    if reason is None and not inserted:
+        reason = "incomplete"
+    if reason == "timeout" and completed_outside is not None:
+        reason = None if inserted else "fins_outside"
+    wm = fm = tm = None
+    if sq:
+        S = np.asarray(sq)
+        fm = float(np.mean(S[:, 0] + S[:, 1]))
+        tm = float(np.mean(S[:, 3] + S[:, 4] + S[:, 5]))
+        wm = fm + tm
+    if not approached and reason in (None, "incomplete", "timeout"):
+        reason = "approach_" + (reason or "failed")
+    return TrialResult(
+        method=method,
+        scenario=scenario.name,
+        seed=seed,
+        lambda_=cfg.insertion.lambda_reg,
+        approached=approached,
+        inserted=inserted,
+        success=inserted,
+        wrench_mse=wm,
+        force_mse=fm,
+        torque_mse=tm,
+        duration_s=cell.now_s(),
+        failure_reason=None if inserted else reason,
+        recoveries=(info.retries + info.retreats) if info else 0,
+        fins_outside=truth.fins_outside if completed_outside is None else completed_outside,
+        fin_peaks=info.fin_peaks if info else 0,
+        contact_cycles=len(sq),
+        wall_s=time.perf_counter() - wall0,
+        events=events,
+    )
