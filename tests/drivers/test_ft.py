@@ -41,6 +41,7 @@ WRENCH_SENSOR = np.array([-5.0, 0.0, 10.0, 0.0, 0.75, 0.0])
 
 
 def test_mounting_transform_worked_example() -> None:
+    # 1e-12: float rounding of a rotation and a cross product on O(10) numbers.
     np.testing.assert_allclose(MOUNT.to_tool(WRENCH_SENSOR), WRENCH_TOOL, atol=1e-12)
 
 
@@ -73,7 +74,7 @@ def test_rdt_bytes_against_hand_built_layout() -> None:
     raw = struct.pack(">III6i", 7, 9, 0, 1_500_000, -2_000_000, 0, 250_000, 0, -1)
     rec = RDTRecord.from_bytes(raw)
     assert (rec.rdt_sequence, rec.ft_sequence, rec.status) == (7, 9, 0)
-    np.testing.assert_allclose(
+    np.testing.assert_allclose(  # 1e-12 relative: one float division
         rec.wrench(1_000_000, 500_000), [1.5, -2.0, 0.0, 0.5, 0.0, -2e-6], rtol=1e-12
     )
     assert rec.to_bytes() == raw
@@ -112,6 +113,7 @@ def test_netft_session_scales_transforms_and_zeroes() -> None:
             time.sleep(0.05)
             sensor.read()
             samples = wait_for(sensor, 10)
+            # 1e-5: integer counts at 1e6 per unit, and the bias mean over 25 such samples.
             np.testing.assert_allclose(samples[-1].wrench_tool, WRENCH_TOOL, atol=1e-5)
             assert all(b.time_s >= a.time_s for a, b in itertools.pairwise(samples))
             assert sensor.status_errors == 0 and sensor.malformed == 0
@@ -161,7 +163,7 @@ def test_stream_motion_force_source(chain: Chain) -> None:
         )
         source.zero()  # the constant reading becomes the bias
         got = wait_for(source, 5)
-        np.testing.assert_allclose(got[-1].wrench_tool, np.zeros(6), atol=1e-5)
+        np.testing.assert_allclose(got[-1].wrench_tool, np.zeros(6), atol=1e-5)  # f32, as above
         client.stop()
         client.close()
         assert fake.alarms == []

@@ -44,9 +44,11 @@ def test_setup_moves_and_reads(chain: Chain) -> None:
             # 1e-6 rad: f32 settling of the fake arm (1e-5 deg).
             np.testing.assert_allclose(client.joint_positions_rad(), q_goal, atol=1e-6)
             T = client.tool_pose()
+            # 1e-6 m: the same f32 settling at < 1.5 m reach.
             np.testing.assert_allclose(T.position_m, chain.fk(q_goal).position_m, atol=1e-6)
             T_goal = Pose(T.position_m + np.array([0.0, 0.05, -0.02]), T.rotation)
             client.move_linear(T_goal, speed_mm_s=50.0)
+            # 1e-5 m: IK at its 1e-7 m default plus the f32 settling, with margin.
             np.testing.assert_allclose(client.tool_pose().position_m, T_goal.position_m, atol=1e-5)
         deadline = time.monotonic() + 1.0  # the fake logs on its own thread: bounded wait
         while rmi.log[-1] != {"Communication": "FRC_Disconnect"} and time.monotonic() < deadline:
