@@ -3,7 +3,8 @@
 Examples:
     vfal scenarios
     vfal sim probe --scenario fixed --json
-    vfal sim probe --scenario my_cell.yaml
+    vfal run --method vfal --scenario 3d --seed 4 --json
+    vfal fake-controller --port 60015
 """
 
 from __future__ import annotations
@@ -122,6 +123,15 @@ def run_cmd(
         return
     for k, v in line.items():
         typer.echo(f"{k:<15} {v}")
+
+
+def _register_drivers() -> None:
+    from vfal.drivers.cli import fake_controller
+
+    app.command("fake-controller")(fake_controller)
+
+
+_register_drivers()
 
 
 def main() -> None:

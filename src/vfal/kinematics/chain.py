@@ -17,7 +17,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from vfal.spatial import Pose, pose_error
+from vfal.spatial import Pose, cross3, pose_error
 
 FloatArray = NDArray[np.float64]
 
@@ -216,7 +216,7 @@ class Chain:
         origins, axes, T = self.joint_frames(q)
         J = np.zeros((6, self.spec.n))
         for i, (o, a) in enumerate(zip(origins, axes, strict=True)):
-            J[:3, i] = np.cross(a, T.position_m - o)
+            J[:3, i] = cross3(a, T.position_m - o)
             J[3:, i] = a
         return T, J
 

@@ -105,6 +105,9 @@ def run_trial(
                 )
             break
         cell.sleep_until(now + period)
+        if cell.unstable:
+            reason = "sim_unstable"
+            break
         if cell.ejected:
             reason = "ejected"
             break

@@ -31,7 +31,7 @@ from vfal.kinematics import load_crx10ia_l, solve_ik
 from vfal.kinematics.chain import ArmSpec
 from vfal.scenario import Scenario
 from vfal.sim.base_motion import BaseDrive
-from vfal.sim.mjcf import MM, build_mjcf
+from vfal.sim.mjcf import MM, OCCLUDER_PARKED_M, build_mjcf
 from vfal.sim.position_controller import ReferenceFilter
 from vfal.sim.pushnut import FinForce, Pushnut, draw_nut_params
 from vfal.spatial import Pose, Wrench, cross3
@@ -195,6 +195,8 @@ class SimCell:
         self.b_nut = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "nut"))
         self.b_base = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base"))
         self.b_mount = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "tool_mount"))
+        b_occ = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "occluder"))
+        self._occluder_mocap = int(m.body_mocapid[b_occ]) if b_occ >= 0 else -1
         self._set_servo_gains(m)
         self._act_servo = self._act_index(self.a_servo_p)
         # Servo actuators are declared first and in joint order: slices index them cheaply.
@@ -303,6 +305,12 @@ class SimCell:
 
     # -- clock -----------------------------------------------------------------------------
     @property
+    def unstable(self) -> bool:
+        """MuJoCo met a non-finite or huge acceleration (it then resets its state): whatever
+        followed is not physics, and a trial must stop with reason 'sim_unstable'."""
+        return bool(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0)
+
+    @property
     def time_s(self) -> float:
         """Simulated time [s], counted in whole physics steps (no drift from summing floats)."""
         return self._steps * self.dt_s
@@ -318,9 +326,28 @@ class SimCell:
             self._tick()
 
     # -- the inner update ------------------------------------------------------------------
+    def occluded(self, t_s: float | None = None) -> bool:
+        """Whether a scenario occlusion event is active at ``t_s`` (default: now)."""
+        t = self.time_s if t_s is None else t_s
+        return any(e.start_s <= t < e.start_s + e.duration_s for e in self.scenario.occlusions)
+
+    def _move_occluder(self) -> None:
+        """During an occlusion event the occluder sits a third of the way from the camera to
+        the base, on the line of sight; otherwise it is parked out of view."""
+        if self._occluder_mocap < 0:
+            return
+        d = self.data
+        if self.occluded():
+            cam = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "rgbd")
+            c, b = d.cam_xpos[cam], d.xpos[self.b_base]
+            d.mocap_pos[self._occluder_mocap] = c + (b - c) / 3.0
+        else:
+            d.mocap_pos[self._occluder_mocap] = OCCLUDER_PARKED_M
+
     def _tick(self) -> None:
         m, d = self.model, self.data
         h = self.inner_s
+        self._move_occluder()
         # Base drive: the velocity that carries the integrated setpoint to the generator's.
         if self.a_base_p.size:
             sp = self.drive.advance(h)

@@ -32,6 +32,9 @@ TAG_SIZE_M = 0.05  # AprilTag black square edge [m]
 # 1e-4 kg m^2 seen through a ~100:1 strain-wave gear is ~1 kg m^2 at the joint. It dominates the
 # wrist's own link inertia and so sets the servo's stiffness (kp = w^2 M_ii).
 ARMATURE_KGM2 = (2.0, 0.5)
+# Rotational inertia of the TPU bowl's moving part about the nut [kg m^2] (~20 g of elastomer
+# at ~5 cm from the axis); keeps the nut's tilt mode near 30 Hz.
+GRIP_HINGE_ARMATURE_KGM2 = 5e-5
 
 
 def _f(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
@@ -130,10 +133,17 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
     m = g.held_mass_kg
     zeta = g.damping_ratio
     # Spring-damper per axis: c = 2 zeta sqrt(k m); rotational inertia of the held part ~ m r^2.
-    inertia_rot = m * (0.01**2)
+    # The held part's own rotational inertia is tiny (30 g at ~1 cm); the bowl's elastomer
+    # that turns with it adds more. Together they set the tilt mode's frequency, which must stay
+    # well below 1 / timestep for the 1 ms step to be stable under contact.
+    inertia_rot = m * (0.01**2)  # the held part's own, about its centre of mass
     c_lat = 2 * zeta * math.sqrt(g.lateral_stiffness_n_m * m)
     c_ax = 2 * zeta * math.sqrt(g.axial_stiffness_n_m * m)
-    c_rot = 2 * zeta * math.sqrt(g.rotational_stiffness_nm_rad * inertia_rot)
+    c_rot = (
+        2
+        * zeta
+        * math.sqrt(g.rotational_stiffness_nm_rad * (inertia_rot + GRIP_HINGE_ARMATURE_KGM2))
+    )
     core_r = nut.core_radius_mm * MM
     tip_len = nut.tip_length_mm * MM
     head_z = -geo.head_depth_m  # head underside above the tip (negative tool z)
@@ -158,7 +168,11 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
         tip_spheres += (
             f'<geom name="nut_tip_{k}" type="sphere" size="{r_k:.6g}" pos="0 0 {-z_k:.6g}" {_NUT}/>'
         )
-    tag_x = 0.035
+    # The AprilTag faces tool-mount +y, which is world -y (towards the default camera) at the
+    # start pose, beside the sensor body: high enough that it stays clear of the camera's view
+    # of the base during an insertion, square to the camera for calibration poses, and on a
+    # bracket outside the radius of the last link (0.055 m), which would otherwise hide it.
+    tag_y, tag_z = 0.065, -SENSOR_LENGTH_M / 2
 
     # The head seats on four small spheres on its underside: sphere-box contacts are exact and
     # few, where a flat box on the panel's many boxes gives hundreds of contacts and spurious
@@ -177,17 +191,17 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
   <site name="tcp" pos="0 0 {geo.nut_offset_m:.9g}" size="0.001"/>
   <geom type="cylinder" size="0.04 {SENSOR_LENGTH_M / 2:.6g}" pos="0 0 {-SENSOR_LENGTH_M / 2:.6g}" rgba="0.85 0.8 0.1 1" {_VISUAL}/>
   <geom type="cylinder" size="0.025 0.03" pos="0 0 0.03" rgba="0.15 0.15 0.15 1" {_VISUAL}/>
-  <geom type="box" size="0.003 {TAG_SIZE_M * 0.7:.6g} {TAG_SIZE_M * 0.7:.6g}" pos="{tag_x} 0 0.03" rgba="1 1 1 1" {_VISUAL}/>
-  <geom name="tag" type="box" size="0.0005 {TAG_SIZE_M * 0.5:.6g} {TAG_SIZE_M * 0.5:.6g}" pos="{tag_x + 0.0033} 0 0.03" material="tag36h11_0" {_VISUAL}/>
-  <site name="tag_center" pos="{tag_x + 0.0038} 0 0.03" size="0.002"/>
+  <geom type="box" size="{TAG_SIZE_M * 0.7:.6g} 0.003 {TAG_SIZE_M * 0.7:.6g}" pos="0 {tag_y} {tag_z:.6g}" rgba="1 1 1 1" {_VISUAL}/>
+  <geom name="tag" type="box" size="{TAG_SIZE_M * 0.5:.6g} 0.0005 {TAG_SIZE_M * 0.5:.6g}" pos="0 {tag_y + 0.0033} {tag_z:.6g}" quat="0 0 0 1" material="tag36h11_0" {_VISUAL}/>
+  <site name="tag_center" pos="0 {tag_y + 0.0038} {tag_z:.6g}" size="0.002"/>
   <body name="nut" pos="0 0 {geo.nut_offset_m:.9g}">
     <inertial pos="0 0 {-0.008:.6g}" mass="{m:.6g}" diaginertia="{inertia_rot:.6g} {inertia_rot:.6g} {inertia_rot:.6g}"/>
     <joint name="grip_x" type="slide" axis="1 0 0" stiffness="{g.lateral_stiffness_n_m:.9g}" damping="{c_lat:.6g}"/>
     <joint name="grip_y" type="slide" axis="0 1 0" stiffness="{g.lateral_stiffness_n_m:.9g}" damping="{c_lat:.6g}"/>
     <joint name="grip_z" type="slide" axis="0 0 1" stiffness="{g.axial_stiffness_n_m:.9g}" damping="{c_ax:.6g}"/>
-    <joint name="grip_rx" type="hinge" axis="1 0 0" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}"/>
-    <joint name="grip_ry" type="hinge" axis="0 1 0" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}"/>
-    <joint name="grip_rz" type="hinge" axis="0 0 1" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}"/>
+    <joint name="grip_rx" type="hinge" axis="1 0 0" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}" armature="{GRIP_HINGE_ARMATURE_KGM2}"/>
+    <joint name="grip_ry" type="hinge" axis="0 1 0" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}" armature="{GRIP_HINGE_ARMATURE_KGM2}"/>
+    <joint name="grip_rz" type="hinge" axis="0 0 1" stiffness="{g.rotational_stiffness_nm_rad:.9g}" damping="{c_rot:.6g}" armature="{GRIP_HINGE_ARMATURE_KGM2}"/>
     <site name="nut_tip" pos="0 0 0" size="0.001"/>
     <geom type="mesh" mesh="nut_tip_cone" {_VISUAL} rgba="0.95 0.95 0.9 1"/>
     {tip_spheres}
@@ -325,6 +339,22 @@ def _base_xml(scn: Scenario, geo: CellGeometry) -> tuple[str, str]:
     return body, "\n".join(actuators)
 
 
+OCCLUDER_HALF_SIZE_M = 0.08  # covers the base (radius ~0.09 m) from a third of the way out
+OCCLUDER_PARKED_M = (0.0, 0.0, -5.0)  # below the table, out of every view
+
+
+def _occluder_xml(scn: Scenario) -> str:
+    """A visual-only box the cell moves between camera and base during occlusion events (a
+    mocap body; only present when the scenario has events)."""
+    if not scn.occlusions:
+        return ""
+    h = OCCLUDER_HALF_SIZE_M
+    return (
+        f'<body name="occluder" mocap="true" pos="{_f(OCCLUDER_PARKED_M)}">'
+        f'<geom type="box" size="{h} {h} {h}" rgba="0.35 0.35 0.38 1" {_VISUAL}/></body>'
+    )
+
+
 def _camera_xml(scn: Scenario) -> str:
     cam = scn.camera
     pos = np.asarray(cam.position_m, float)
@@ -390,6 +420,7 @@ def build_mjcf(scn: Scenario, arm: ArmSpec) -> tuple[str, CellGeometry]:
   {_camera_xml(scn)}
   {arm_xml}
   {base_body}
+  {_occluder_xml(scn)}
 </worldbody>
 <actuator>
   {"".join(kp_act)}
