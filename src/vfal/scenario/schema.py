@@ -287,7 +287,14 @@ class CameraConfig(_Strict):
     """Depth noise std at 0.5 m [m]; grows with range squared (stereo model)."""
 
 
+EstimatorName = Literal["cad", "fast"]
+
+
 class VisionConfig(_Strict):
+    estimator: EstimatorName = "fast"
+    """Pose estimator of a trial: "cad" (registration of the CAD model on rendered RGB-D
+    frames, vfal.perception.CadPoseEstimator) or "fast" (ground truth plus the noise, latency
+    and dropouts below, for large sweeps); `--estimator NAME` on trial commands overrides it."""
     latency_s: Annotated[float, Field(ge=0, le=1)] = 0.08
     """Capture-to-availability latency of a pose estimate [s]: FoundationPose tracks at about
     32 Hz on an RTX 3090 (31 ms), plus transfer and segmentation."""

@@ -1,0 +1,19 @@
+"""Perception: CAD-based RGB-D pose estimation and tracking, occlusion, and calibration.
+
+Pure modules (NumPy, OpenCV, small_gicp); only :mod:`vfal.perception.sim_model` and the
+simulator-side helpers of the CLI import MuJoCo.
+"""
+
+from vfal.perception.cad_estimator import CadEstimatorConfig, CadPoseEstimator
+from vfal.perception.cad_model import CadBox, CadModel
+from vfal.perception.estimator import PoseEstimate, PoseEstimator, to_observation
+
+__all__ = [
+    "CadBox",
+    "CadEstimatorConfig",
+    "CadModel",
+    "CadPoseEstimator",
+    "PoseEstimate",
+    "PoseEstimator",
+    "to_observation",
+]

@@ -1,0 +1,168 @@
+"""The CAD model of a rigid object as oriented boxes, and the surface points registration uses.
+
+The model is made from the object's geometry (for the simulated base: the boxes of its MuJoCo
+body, see :mod:`vfal.perception.sim_model`), never from images. Surface points are sampled on a
+grid on every box face; faces that touch or lie inside another box are dropped, so only the
+object's outer skin remains. :meth:`CadModel.visible_points` keeps the points a camera at a given
+position can see (front-facing and not hidden by another box), which is what a depth camera
+measures: registering against hidden surfaces (the panel's underside 2 mm below its top) would
+pull the estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vfal.spatial import Pose
+
+FloatArray = NDArray[np.float64]
+# Points closer than this to another box's surface count as touching it [m]: well under the
+# 0.5 mm tolerance of the simulator's geometry and far above float rounding.
+_TOUCH_M = 1e-5
+
+
+@dataclass(frozen=True, eq=False)
+class CadBox:
+    """One box of the model.
+
+    Attributes:
+        half_size_m: Half extents along the box's own axes, (3,) [m].
+        T_object_box: The box's centre and axes in the object frame.
+    """
+
+    half_size_m: FloatArray
+    T_object_box: Pose
+
+
+def _inside(points: FloatArray, boxes: list[CadBox], shrink_m: float) -> NDArray[np.bool_]:
+    """Whether each point (N, 3) lies inside any box shrunk by ``shrink_m`` on every side."""
+    out = np.zeros(len(points), dtype=bool)
+    for b in boxes:
+        local = (points - b.T_object_box.position_m) @ b.T_object_box.rotation
+        out |= np.all(np.abs(local) < b.half_size_m - shrink_m, axis=1)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class CadModel:
+    """A rigid object: its boxes, the hole frame on it, and its sampled outer surface.
+
+    Attributes:
+        boxes: The object's boxes, in the object frame.
+        T_object_hole: The hole frame (origin at the hole's entry centre, +z into the hole) in
+            the object frame; turns an object pose into the hole pose the controller needs.
+        spacing_m: Grid spacing of the surface samples [m].
+        symmetries: Rotations R (3, 3) of the object frame that map the model onto itself
+            (identity first); a pose is only defined up to these.
+        points_m: (N, 3) surface samples in the object frame [m].
+        normals: (N, 3) outward unit normals of the samples.
+    """
+
+    boxes: tuple[CadBox, ...]
+    T_object_hole: Pose
+    spacing_m: float = 0.002
+    symmetries: tuple[FloatArray, ...] = (np.eye(3),)
+    points_m: FloatArray = field(init=False)
+    normals: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not self.boxes:
+            raise ValueError("boxes: a CAD model needs at least one box")
+        if not self.spacing_m > 0:
+            raise ValueError(f"spacing_m must be > 0, got {self.spacing_m}")
+        pts, nrm = [], []
+        for b in self.boxes:
+            p, n = _sample_box(b, self.spacing_m)
+            pts.append(p)
+            nrm.append(n)
+        P, N = np.concatenate(pts), np.concatenate(nrm)
+        boxes = list(self.boxes)
+        # Inner skin: a point whose outward step lands inside a box is covered by it, and a
+        # point strictly inside another box is hidden in the material.
+        covered = _inside(P + 2 * _TOUCH_M * N, boxes, 0.0) | _inside(P, boxes, _TOUCH_M)
+        object.__setattr__(self, "points_m", np.ascontiguousarray(P[~covered]))
+        object.__setattr__(self, "normals", np.ascontiguousarray(N[~covered]))
+
+    @property
+    def radius_m(self) -> float:
+        """Radius of the sphere about the object origin that holds every sample [m]."""
+        return float(np.max(np.linalg.norm(self.points_m, axis=1)))
+
+    def visible_points(self, camera_in_object_m: FloatArray) -> FloatArray:
+        """The samples a camera centred at ``camera_in_object_m`` (3,) sees, (M, 3) [m]."""
+        return self.points_m[self.visible_mask(camera_in_object_m)]
+
+    def visible_mask(self, camera_in_object_m: FloatArray) -> NDArray[np.bool_]:
+        """Front-facing samples whose line of sight to the camera no box blocks, (N,) bool."""
+        c = np.asarray(camera_in_object_m, dtype=np.float64)
+        P, N = self.points_m, self.normals
+        front = np.einsum("ij,ij->i", N, c - P) > 0
+        idx = np.flatnonzero(front)
+        O = P[idx] + 2 * _TOUCH_M * N[idx]
+        D = c - O
+        blocked = np.zeros(len(idx), dtype=bool)
+        seg_len2 = np.einsum("ij,ij->i", D, D)
+        for b in self.boxes:
+            R, t, h = b.T_object_box.rotation, b.T_object_box.position_m, b.half_size_m
+            # Only segments passing within the box's circumradius can hit it.
+            s = np.clip(np.einsum("ij,ij->i", t - O, D) / seg_len2, 0.0, 1.0)
+            closest = O + s[:, None] * D - t
+            near = np.flatnonzero(np.einsum("ij,ij->i", closest, closest) <= h @ h)
+            if near.size == 0:
+                continue
+            o = (O[near] - t) @ R
+            d = D[near] @ R
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (-h - o) / d
+                t2 = (h - o) / d
+            lo = np.nanmax(np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2)), axis=1)
+            hi = np.nanmin(np.where(np.isnan(t1), np.inf, np.maximum(t1, t2)), axis=1)
+            # A ray parallel to a slab misses the box unless it starts inside that slab.
+            parallel = d == 0
+            outside_slab = parallel & (np.abs(o) > h)
+            hit = (hi >= np.maximum(lo, 0.0)) & (lo <= 1.0) & ~np.any(outside_slab, axis=1)
+            blocked[near] |= hit
+        mask = np.zeros(len(P), dtype=bool)
+        mask[idx[~blocked]] = True
+        return mask
+
+
+def _sample_box(b: CadBox, spacing_m: float) -> tuple[FloatArray, FloatArray]:
+    """Grid samples on the six faces of a box, (N, 3) points and normals in the object frame."""
+    h = np.asarray(b.half_size_m, dtype=np.float64)
+    pts, nrm = [], []
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        nu = max(1, int(np.ceil(2 * h[u] / spacing_m)))
+        nv = max(1, int(np.ceil(2 * h[v] / spacing_m)))
+        # Cell centres: an even spread that never lands on an edge shared with a neighbour.
+        gu = (np.arange(nu) + 0.5) / nu * 2 * h[u] - h[u]
+        gv = (np.arange(nv) + 0.5) / nv * 2 * h[v] - h[v]
+        U, V = np.meshgrid(gu, gv, indexing="ij")
+        for sign in (-1.0, 1.0):
+            p = np.zeros((U.size, 3))
+            p[:, u], p[:, v], p[:, axis] = U.ravel(), V.ravel(), sign * h[axis]
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            pts.append(p)
+            nrm.append(n)
+    P, N = np.concatenate(pts), np.concatenate(nrm)
+    R, t = b.T_object_box.rotation, b.T_object_box.position_m
+    return P @ R.T + t, N @ R.T
+
+
+def symmetries_of(points_m: FloatArray, candidates: list[FloatArray], tol_m: float) -> list[int]:
+    """Indices of the candidate rotations that map ``points_m`` (N, 3) onto itself within
+    ``tol_m`` (each mapped point has a sample within ``tol_m``)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points_m)
+    keep = []
+    for i, R in enumerate(candidates):
+        d, _ = tree.query(points_m @ np.asarray(R).T, k=1)
+        if float(np.max(d)) <= tol_m:
+            keep.append(i)
+    return keep
