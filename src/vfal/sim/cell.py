@@ -198,6 +198,7 @@ class SimCell:
         b_occ = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "occluder"))
         self._occluder_mocap = int(m.body_mocapid[b_occ]) if b_occ >= 0 else -1
         self._set_servo_gains(m)
+        self._payload_mass_kg = float(m.body_subtreemass[self.b_mount])
         self._act_servo = self._act_index(self.a_servo_p)
         # Servo actuators are declared first and in joint order: slices index them cheaply.
         assert list(self.a_servo_p) == list(range(6)) and list(self.a_servo_v) == list(range(6, 12))
@@ -479,9 +480,9 @@ class SimCell:
         """
         d = self.data
         R_ft = d.site_xmat[self.s_ft].reshape(3, 3)
-        mass = self.model.body_subtreemass[self.b_mount]
-        weight_site = R_ft.T @ np.array([0.0, 0.0, -mass * GRAVITY_M_S2])
-        com_site = R_ft.T @ (d.subtree_com[self.b_mount] - d.site_xpos[self.s_ft])
+        # Gravity (0, 0, -g) seen in the site frame is -g times R_ft's third row.
+        weight_site = (-self._payload_mass_kg * GRAVITY_M_S2) * R_ft[2]
+        com_site = (d.subtree_com[self.b_mount] - d.site_xpos[self.s_ft]) @ R_ft
         self._payload = np.concatenate([weight_site, cross3(com_site, weight_site)])
         # Fin actuator axes (hole z, x, y) in the site frame, for the fin-force correction.
         R_h = d.site_xmat[self.s_hole].reshape(3, 3)

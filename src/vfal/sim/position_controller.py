@@ -27,10 +27,12 @@ from numpy.typing import NDArray
 from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError, Synchronization
 
 from vfal.kinematics.chain import Kinematics, solve_ik
-from vfal.spatial import Pose
+from vfal.spatial import Pose, pose_error
 
 FloatArray = NDArray[np.float64]
-TCP_CAP_MARGIN = 0.98  # fraction of the TCP speed cap the reference keeps under
+TCP_CAP_MARGIN = 0.95  # fraction of the TCP speed cap the reference keeps under
+SCALE_REFRESH_CYCLES = 10  # periods between refreshes of the TCP-cap velocity scale (80 ms)
+TRUST_STEP_RAD = 1e-3  # largest one-step IK update accepted without re-checking [rad]
 
 
 class ReferenceFilter:
@@ -65,7 +67,10 @@ class ReferenceFilter:
         self.j_max = np.asarray(jerk_limit_rad_s3, float)
         self.tcp_cap = float(tcp_speed_cap_m_s)
         self.n = int(self.v_max.shape[0])
-        self._reg = (1e-4) ** 2 * np.eye(6)  # 0.1 mm damping keeps J^+ bounded near singularity
+        self._reg_ik = (1e-3) ** 2 * np.eye(6)  # solve_ik's default damping, bounds J^+
+        self._lo, self._hi = chain.lower_rad, chain.upper_rad
+        self._scale = 1.0
+        self._cycles_since_scale = 0
         self._otg = Ruckig(self.n, control_period_s)
         self._inp = InputParameter(self.n)
         self._out = OutputParameter(self.n)
@@ -77,6 +82,7 @@ class ReferenceFilter:
         self.reset(q0)
 
     def reset(self, q0: FloatArray) -> None:
+        self._cycles_since_scale = 0
         self.q = np.array(q0, float)
         self.qd = np.zeros_like(self.q)
         self.qdd = np.zeros_like(self.q)
@@ -88,13 +94,27 @@ class ReferenceFilter:
     def set_target(self, T_world_tool: Pose, twist_world: FloatArray) -> bool:
         """Joint targets from a tool pose and terminal twist; False if IK did not converge
         (the previous target is then kept, as a real controller refuses an unreachable pose)."""
-        # Warm-started from the previous target, a few iterations track a smoothly moving pose.
-        res = solve_ik(self.chain, T_world_tool, self.q_target, max_iterations=8)
-        if not res.converged or not np.all(np.isfinite(res.q)):
+        # A streamed target moves little per cycle: one damped Newton step from the previous
+        # target usually lands within a micrometre (the residual is second order in the step:
+        # |d2 fk / dq2| < 1.5 m/rad^2 on this arm, so a step under TRUST_STEP_RAD leaves
+        # < 1 um). Larger moves get the full iterative solve.
+        T_now, J = self.chain.fk_jacobian(self.q_target)
+        A_inv = np.linalg.inv(J @ J.T + self._reg_ik)
+        dq = J.T @ (A_inv @ pose_error(T_world_tool, T_now))
+        if float(np.max(np.abs(dq))) < TRUST_STEP_RAD:
+            q_new = np.minimum(np.maximum(self.q_target + dq, self._lo), self._hi)
+        else:
+            res = solve_ik(self.chain, T_world_tool, self.q_target, max_iterations=8)
+            if not res.converged or not np.all(np.isfinite(res.q)):
+                return False
+            q_new, J = res.q, res.jacobian
+            A_inv = np.linalg.inv(J @ J.T + self._reg_ik)
+        if not np.all(np.isfinite(q_new)):
             return False
-        J = res.jacobian
-        qd = J.T @ np.linalg.solve(J @ J.T + self._reg, np.asarray(twist_world, float))
-        self.q_target = res.q
+        # The same damped pseudo-inverse maps the terminal twist to joint rates (the 1 mm
+        # damping changes them by (1 mm / sigma)^2 ~ 1e-5 relative away from singularities).
+        qd = J.T @ (A_inv @ np.asarray(twist_world, float))
+        self.q_target = q_new
         self.qd_target = np.clip(qd, -self.v_max, self.v_max)
         return True
 
@@ -109,10 +129,14 @@ class ReferenceFilter:
         # Stage 2, the limits. The TCP speed is at most sum_i |J_v,i| |qd_i|, so joint velocity
         # limits scaled to keep that sum under the cap keep the tool under it whatever the
         # direction (conservative: the full cap is reached only along a single joint's motion).
-        col = np.linalg.norm(self.chain.jacobian(self.q)[:3], axis=0)
-        bound = float(col @ self.v_max)
-        scale = min(1.0, TCP_CAP_MARGIN * self.tcp_cap / bound) if bound > 0 else 1.0
-        self.q, self.qd, self.qdd = self._otg_step(h, scale)
+        # The column norms change slowly with the pose: refreshed every few periods.
+        if self._cycles_since_scale <= 0:
+            col = np.linalg.norm(self.chain.jacobian(self.q)[:3], axis=0)
+            bound = float(col @ self.v_max)
+            self._scale = min(1.0, TCP_CAP_MARGIN * self.tcp_cap / bound) if bound > 0 else 1.0
+            self._cycles_since_scale = SCALE_REFRESH_CYCLES
+        self._cycles_since_scale -= 1
+        self.q, self.qd, self.qdd = self._otg_step(h, self._scale)
 
     def _otg_step(self, h: float, v_scale: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         inp = self._inp

@@ -49,7 +49,10 @@ class Wrench:
     wrench_tool: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        w = np.asarray(self.wrench_tool, dtype=np.float64).reshape(-1)
+        w = self.wrench_tool
+        if type(w) is np.ndarray and w.dtype == np.float64 and w.shape == (6,):
+            return  # already in shape: the simulator's 250 Hz path
+        w = np.asarray(w, dtype=np.float64).reshape(-1)
         if w.shape != (6,):
             raise ValueError(f"wrench_tool: expected shape (6,), got {np.shape(self.wrench_tool)}")
         object.__setattr__(self, "wrench_tool", w)
