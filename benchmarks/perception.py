@@ -1,0 +1,111 @@
+"""Accuracy and speed of the CAD pose estimator on rendered frames of the moving 1D base.
+
+Prints one JSON object: per resolution, translation/rotation error statistics, the median
+tracking step, frames to flag a full occlusion, and false losses over unoccluded frames; the
+top-level figures are the worse of the resolutions. Also the fitted fast-estimator parameters
+(position_noise_mm: per-axis std of the error; rotation_noise_deg; latency_s: median step).
+
+    MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/perception.py --json --frames 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+
+from vfal.perception.cad_estimator import CadPoseEstimator
+from vfal.perception.calibration import pose_errors
+from vfal.perception.sim_model import cad_model_from_body
+from vfal.scenario import load_scenario
+from vfal.scenario.schema import OcclusionEvent
+from vfal.sim.camera import SimCamera
+from vfal.sim.cell import SimCell
+from vfal.spatial import Pose
+
+FRAME_S = 0.05  # 20 Hz
+
+
+def _truth(cell: SimCell, cam: SimCamera) -> Pose:
+    d = cell.data
+    T_wo = Pose(d.xpos[cell.b_base].copy(), d.xmat[cell.b_base].reshape(3, 3).copy())
+    return cam.T_world_camera().inverse() @ T_wo
+
+
+def run(width: int, height: int, frames: int) -> dict[str, float]:
+    cell = SimCell(load_scenario("1d"), seed=0)
+    cam = SimCamera(cell, width, height)
+    est = CadPoseEstimator(cad_model_from_body(cell.model))
+    errs, steps, axis_err, false_losses = [], [], [], 0
+    for k in range(frames + 1):
+        cell.sleep_until(cell.now_s() + FRAME_S)
+        f = cam.capture()
+        r = est.track(f.intrinsics.K, f.rgb, f.depth_m, f.capture_time_s)
+        if k == 0:
+            continue  # the first frame initialises
+        false_losses += r.lost
+        T_true = _truth(cell, cam)
+        errs.append(pose_errors(r.T_camera_object, T_true))
+        axis_err.append((r.T_camera_object.position_m - T_true.position_m) * 1e3)
+        steps.append(r.compute_s * 1e3)
+    e = np.array(errs)
+    # Occlusion: the occluder enters at 1 s; count frames from then to the first lost flag.
+    scn = load_scenario("1d").model_copy(
+        update={"occlusions": (OcclusionEvent(start_s=1.0, duration_s=0.5),)}
+    )
+    cell = SimCell(scn, seed=0)
+    cam = SimCamera(cell, width, height)
+    est = CadPoseEstimator(cad_model_from_body(cell.model))
+    detect = -1
+    for _ in range(40):
+        cell.sleep_until(cell.now_s() + FRAME_S)
+        f = cam.capture()
+        r = est.track(f.intrinsics.K, f.rgb, f.depth_m, f.capture_time_s)
+        if cell.occluded(f.capture_time_s) and r.lost:
+            detect = round((f.capture_time_s - 1.0) / FRAME_S)
+            break
+    return {
+        "translation_error_median_mm": float(np.median(e[:, 0])),
+        "translation_error_p95_mm": float(np.percentile(e[:, 0], 95)),
+        "rotation_error_median_deg": float(np.median(e[:, 1])),
+        "track_ms_median": float(np.median(steps)),
+        "loss_detect_frames": float(detect),
+        "false_losses": float(false_losses),
+        "frames": float(frames),
+        "fit_position_noise_mm": float(np.mean(np.std(np.array(axis_err), axis=0))),
+        "fit_rotation_noise_deg": float(np.median(e[:, 1]) / np.sqrt(2.0)),
+        "fit_latency_s": float(np.median(steps) * 1e-3),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true", help="Print one JSON object.")
+    ap.add_argument("--frames", type=int, default=200, help="Unoccluded frames (issue: 1000).")
+    ap.add_argument("--resolutions", default="320x240,640x480")
+    a = ap.parse_args()
+    out: dict[str, object] = {}
+    rows = {}
+    for res in a.resolutions.split(","):
+        w, h = (int(x) for x in res.split("x"))
+        rows[res] = run(w, h, a.frames)
+    worst = (
+        "translation_error_median_mm",
+        "translation_error_p95_mm",
+        "rotation_error_median_deg",
+        "track_ms_median",
+        "loss_detect_frames",
+        "false_losses",
+    )
+    for k in worst:
+        out[k] = max(r[k] for r in rows.values())
+    out["by_resolution"] = rows
+    print(json.dumps(out) if a.json else json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""Calibration in the simulator: the arm visits poses, the camera renders the tag."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vfal.perception.calibration import (
+    CalibrationError,
+    TagConfig,
+    detect_tag,
+    pose_errors,
+    solve_eye_to_hand,
+)
+from vfal.scenario import Scenario
+from vfal.sim.camera import SimCamera
+from vfal.sim.cell import SimCell
+from vfal.spatial import Pose
+
+SETTLE_S = 1.0  # time at each pose before the capture [s]: the reference filter's lag is 0.2 s
+
+
+def calibration_poses(T_start: Pose, n: int, seed: int = 0) -> list[Pose]:
+    """``n`` tool poses about ``T_start``: up to 60 mm away (lifted, towards the camera) and
+    tilted up to 15 deg about each axis, so the hand-eye problem is well conditioned."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        dp = rng.uniform([-0.06, -0.06, 0.02], [0.06, 0.02, 0.10])
+        rv = np.radians(rng.uniform(-15.0, 15.0, 3))
+        out.append(
+            Pose(
+                T_start.position_m + dp,
+                T_start.rotation @ Pose.from_position_rotvec(np.zeros(3), rv).rotation,
+            )
+        )
+    return out
+
+
+def calibrate_sim(
+    scenario: Scenario, views: int = 15, width_px: int = 1280, height_px: int = 960
+) -> tuple[Pose, Pose, int]:
+    """Runs a calibration in the simulated cell.
+
+    Returns:
+        (T_base_camera estimated, T_base_camera true, views with the tag).
+
+    Raises:
+        CalibrationError: Too few views saw the tag.
+    """
+    cell = SimCell(scenario)
+    cam = SimCamera(cell, width_px, height_px)
+    tag = TagConfig()
+    T_start = cell.robot.tool_state().T_base_tool
+    robot_poses, tag_poses = [], []
+    for T in calibration_poses(T_start, views, scenario.seed):
+        t_end = cell.now_s() + SETTLE_S
+        while cell.now_s() < t_end:
+            cell.robot.command(T, np.zeros(6))
+            cell.sleep_until(cell.now_s() + cell.robot.control_period_s)
+        f = cam.capture()
+        T_ct = detect_tag(f.rgb, f.intrinsics.K, tag)
+        if T_ct is not None:
+            robot_poses.append(cell.robot.tool_state().T_base_tool)
+            tag_poses.append(T_ct)
+    if len(robot_poses) < 3:
+        raise CalibrationError(f"the tag was seen in {len(robot_poses)} of {views} views")
+    T_bc = solve_eye_to_hand(robot_poses, tag_poses)
+    T_true = cam.T_world_camera()
+    cam.close()
+    return T_bc, T_true, len(robot_poses)
+
+
+__all__ = ["calibrate_sim", "calibration_poses", "pose_errors"]
