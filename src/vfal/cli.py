@@ -4,6 +4,7 @@ Examples:
     vfal scenarios
     vfal sim probe --scenario fixed --json
     vfal run --method vfal --scenario 3d --seed 4 --json
+    vfal calibrate --scenario fixed --json
     vfal fake-controller --port 60015
 """
 
@@ -93,6 +94,9 @@ def run_cmd(
         float | None,
         typer.Option("--lambda", help="Override lambda of a vision-regularised method.", min=0.0),
     ] = None,
+    estimator: Annotated[
+        str | None, typer.Option(help="Vision: 'fast' or 'cad' (default: the scenario's).")
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the trial's results line as JSON.")
     ] = False,
@@ -111,9 +115,12 @@ def run_cmd(
         _fail(str(err))
         return
     from vfal.runtime import run_trial
+    from vfal.runtime.trial import ESTIMATORS
 
+    if estimator is not None and estimator not in ESTIMATORS:
+        _fail(f"unknown estimator '{estimator}': allowed values {list(ESTIMATORS)}")
     try:
-        result = run_trial(scn, method, seed, lambda_reg=lambda_)
+        result = run_trial(scn, method, seed, lambda_reg=lambda_, estimator=estimator)
     except ValueError as err:  # e.g. a lambda for a method without a regulariser
         _fail(str(err))
         return
@@ -125,13 +132,15 @@ def run_cmd(
         typer.echo(f"{k:<15} {v}")
 
 
-def _register_drivers() -> None:
+def _register_subcommands() -> None:
     from vfal.drivers.cli import fake_controller
+    from vfal.perception.cli import calibrate_cmd
 
     app.command("fake-controller")(fake_controller)
+    app.command("calibrate")(calibrate_cmd)
 
 
-_register_drivers()
+_register_subcommands()
 
 
 def main() -> None:

@@ -61,3 +61,15 @@ def test_vision_rate_latency_noise_and_occlusion() -> None:
     err = np.array([o.T_base_hole.position_m - [0.6, 0.0, 0.1] for o in got if not o.lost])
     # 1 mm per-axis std, ~30 samples: the sample std within 40% of it.
     assert 0.6e-3 < err.std() < 1.4e-3
+
+
+def test_unknown_estimator_is_refused_before_running() -> None:
+    with pytest.raises(ValueError, match="unknown estimator 'magic'"):
+        run_trial(load_scenario("fixed"), "vfal", seed=0, estimator="magic")
+
+
+@pytest.mark.slow
+@pytest.mark.render
+def test_vfal_inserts_with_the_cad_estimator_in_the_loop() -> None:
+    r = run_trial(load_scenario("fixed"), "vfal", seed=0, estimator="cad")
+    assert r.success

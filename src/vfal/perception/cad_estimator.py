@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import small_gicp  # type: ignore[import-not-found]  # no stubs shipped
+import small_gicp  # no stubs shipped
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 

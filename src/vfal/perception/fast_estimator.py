@@ -44,11 +44,15 @@ class FastPoseEstimator:
 
     def estimate(self, T_camera_object_true: Pose, capture_time_s: float) -> PoseEstimate:
         """One estimate of a frame captured at ``capture_time_s`` [s]."""
-        if self._rng.random() < self._drop:
+        # Every frame draws the same random numbers, dropped or not, so the noise stream does
+        # not depend on which frames drop (paired trials see the same noise).
+        drop = self._rng.random() < self._drop
+        dp = self._rng.normal(0.0, self._sp, 3)
+        dr = self._rng.normal(0.0, self._sr, 3)
+        if drop:
             return PoseEstimate(
                 capture_time_s, T_camera_object_true, 0.0, float("inf"), True, "dropout", self._lat
             )
-        dp = self._rng.normal(0.0, self._sp, 3)
-        dR = Pose.from_position_rotvec(np.zeros(3), self._rng.normal(0.0, self._sr, 3)).rotation
+        dR = Pose.from_position_rotvec(np.zeros(3), dr).rotation
         T = Pose(T_camera_object_true.position_m + dp, dR @ T_camera_object_true.rotation)
         return PoseEstimate(capture_time_s, T, 1.0, self._sp, False, "", self._lat)

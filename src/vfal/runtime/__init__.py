@@ -1,6 +1,14 @@
 """The runtime: drives a controller through the project's interfaces on a clock."""
 
+from vfal.runtime.loop import ControlLoop, Cycle
 from vfal.runtime.trial import TrialResult, run_trial
 from vfal.runtime.vision import TruthPlusNoiseVision, VisionSource
 
-__all__ = ["TrialResult", "TruthPlusNoiseVision", "VisionSource", "run_trial"]
+__all__ = [
+    "ControlLoop",
+    "Cycle",
+    "TrialResult",
+    "TruthPlusNoiseVision",
+    "VisionSource",
+    "run_trial",
+]

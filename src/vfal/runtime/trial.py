@@ -17,15 +17,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vfal.control import VFALController, method_config
 from vfal.control.stages import Event, Stage
-from vfal.runtime.vision import TruthPlusNoiseVision
+from vfal.runtime.loop import ControlLoop
+from vfal.runtime.vision import CadVision, TruthPlusNoiseVision, VisionSource
 from vfal.scenario import Scenario
-from vfal.spatial import average_wrench
+
+if TYPE_CHECKING:
+    from vfal.sim.cell import SimCell
 
 CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
 WRENCH_MASK = np.array([1.0, 1.0, 0.0, 1.0, 1.0, 1.0])
@@ -60,35 +63,64 @@ class TrialResult:
         return d
 
 
+ESTIMATORS = ("fast", "cad")
+
+
+def make_vision(cell: SimCell, estimator: str) -> VisionSource:
+    """The trial's vision source by name: ``fast`` (truth plus fitted noise and latency) or
+    ``cad`` (the CAD estimator on rendered frames, with the simulator's camera pose)."""
+    scn = cell.scenario
+    if estimator == "fast":
+        return TruthPlusNoiseVision(scn, cell, cell.rng_vision)
+    if estimator == "cad":
+        from vfal.perception import CadEstimatorConfig, CadPoseEstimator
+        from vfal.perception.sim_model import cad_model_from_body
+
+        model = cad_model_from_body(cell.model)
+        cam = cell.camera()
+        return CadVision(
+            cam,
+            CadPoseEstimator(model, CadEstimatorConfig()),
+            cam.T_world_camera(),
+            model.T_object_hole,
+            scn.camera.rate_hz,
+            scn.vision.latency_s,
+        )
+    raise ValueError(f"unknown estimator {estimator!r}: allowed values {list(ESTIMATORS)}")
+
+
 def run_trial(
-    scenario: Scenario, method: str, seed: int, *, lambda_reg: float | None = None
+    scenario: Scenario,
+    method: str,
+    seed: int,
+    *,
+    lambda_reg: float | None = None,
+    estimator: str | None = None,
 ) -> TrialResult:
     """Runs one trial. The seed fixes the base trajectory, the nut's draws and all noise, so
-    every method sees the same world for the same seed (paired trials)."""
+    every method sees the same world for the same seed (paired trials). ``estimator``
+    overrides the scenario's ``vision.estimator``."""
     from vfal.sim.cell import SimCell
 
     wall0 = time.perf_counter()
     cell = SimCell(scenario, seed)
     cfg = method_config(method, lambda_reg=lambda_reg)
     controller = VFALController(cfg)
-    vision = TruthPlusNoiseVision(scenario, cell, cell.rng_vision)
-    period = cell.robot.control_period_s
+    vision = make_vision(cell, estimator or scenario.vision.estimator)
+    loop = ControlLoop(cell.robot, cell.ft, vision, cell, controller, cell.robot.control_period_s)
     t_end = scenario.trial.max_duration_s
     sq = []
     events: dict[str, int] = {}
     approached = False
     completed_outside: int | None = None
-    stage = Stage.WAIT_TARGET
     info = None
     reason: str | None = None
     while True:
-        now = cell.now_s()
-        if now >= t_end - 1e-9:
+        if cell.now_s() >= t_end - 1e-9:
             reason = "timeout"
             break
-        w = average_wrench(cell.ft.read())
-        cmd = controller.step(now, cell.robot.tool_state(), w, vision.poll(now))
-        cell.robot.command(cmd.T_base_tool_target, cmd.twist_base_tool_terminal)
+        c = loop.cycle()
+        cmd, w = c.command, c.wrench
         stage, info = cmd.stage, cmd.info
         for e in cmd.events:
             events[e.value] = events.get(e.value, 0) + 1
@@ -104,7 +136,6 @@ def run_trial(
                     "retries_exhausted" if Event.RETRIES_EXHAUSTED.value in events else "failed"
                 )
             break
-        cell.sleep_until(now + period)
         if cell.unstable:
             reason = "sim_unstable"
             break

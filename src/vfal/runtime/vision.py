@@ -5,10 +5,12 @@ at its own rate and hands back the estimates whose compute finished since the la
 stamped with its capture time (the target filter folds it in there, paper: Asynchronous Visual
 Referencing).
 
-:class:`TruthPlusNoiseVision` is the quick source for large simulated sweeps: the simulator's
-true hole pose at the capture instant, plus Gaussian position and rotation noise, dropped
-frames, occlusion (reported as lost), delivered ``latency_s`` after capture. Its parameters are
-the scenario's ``vision`` section.
+:class:`TruthPlusNoiseVision` is the quick source for large simulated sweeps (the perception
+package's ``fast`` estimator): the simulator's true hole pose at the capture instant, perturbed
+by :class:`vfal.perception.fast_estimator.FastPoseEstimator` (Gaussian position and rotation
+noise, dropped frames), occlusion reported as lost, delivered ``latency_s`` after capture. Its
+parameters are the scenario's ``vision`` section. The estimator applies its perturbation to
+whatever pose it is given; here that is the hole's pose in the robot base frame.
 """
 
 from __future__ import annotations
@@ -17,13 +19,13 @@ from collections import deque
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from vfal.control import TargetObservation
+from vfal.interfaces import RGBDFrame
+from vfal.perception.estimator import PoseEstimator, to_observation
+from vfal.perception.fast_estimator import FastPoseEstimator
 from vfal.scenario import Scenario
 from vfal.spatial import Pose
-
-MM = 1e-3
 
 
 class VisionSource(Protocol):
@@ -51,12 +53,11 @@ class TruthPlusNoiseVision:
         v = scenario.vision
         self.period_s = 1.0 / scenario.camera.rate_hz
         self.latency_s = v.latency_s
-        self.sigma_p_m = v.position_noise_mm * MM
-        self.sigma_r_rad = np.deg2rad(v.rotation_noise_deg)
-        self.p_drop = v.dropout_probability
+        self.estimator = FastPoseEstimator(
+            v.position_noise_mm, v.rotation_noise_deg, v.latency_s, v.dropout_probability, rng
+        )
         self.occlusions = [(o.start_s, o.start_s + o.duration_s) for o in scenario.occlusions]
         self.oracle = oracle
-        self.rng = rng
         self.next_capture_s = 0.0
         self._in_flight: deque[TargetObservation] = deque()
         self.captures = 0
@@ -77,17 +78,73 @@ class TruthPlusNoiseVision:
 
     def _capture(self, t: float) -> None:
         self.captures += 1
-        # Draw every random number whatever happens, so the noise stream does not depend on
-        # which frames were dropped or occluded (paired trials see the same noise).
-        dp = self.rng.normal(0.0, self.sigma_p_m, 3)
-        dr = self.rng.normal(0.0, self.sigma_r_rad, 3)
-        dropped = self.rng.uniform() < self.p_drop
-        avail = t + self.latency_s
         T = self.oracle.hole_pose()
+        est = self.estimator.estimate(T, t)  # draws its noise whatever happens next
+        avail = t + self.latency_s
         if self._occluded(t):
             self._in_flight.append(TargetObservation(t, avail, T, lost=True))
             return
-        if dropped:
-            return
-        noisy = Pose(T.position_m + dp, Rotation.from_rotvec(dr).as_matrix() @ T.rotation)
-        self._in_flight.append(TargetObservation(t, avail, noisy, lost=False))
+        if est.lost:
+            return  # a dropped frame gives no estimate at all
+        self._in_flight.append(TargetObservation(t, avail, est.T_camera_object, lost=False))
+
+
+class RenderingCamera(Protocol):
+    """What the CAD source needs from a camera: frames, and where it is (calibration)."""
+
+    def capture(self) -> RGBDFrame: ...
+
+
+class CadVision:
+    """The CAD-based RGB-D estimator on the camera's frames (issue: perception).
+
+    Each 20 Hz capture is rendered, registered against the base's CAD model, and turned into a
+    hole pose in the robot base frame with the camera-to-base transform (from a calibration
+    file, or the simulator's true camera pose when none is given). It becomes available at
+    capture time plus ``latency_s`` when configured (reproducible sweeps), else plus the
+    measured compute time.
+
+    Args:
+        camera: The RGB-D camera.
+        estimator: A :class:`vfal.perception.PoseEstimator`.
+        T_base_camera: The camera's optical frame in the robot base frame.
+        T_object_hole: The hole frame on the tracked object (``CadModel.T_object_hole``).
+        rate_hz: Capture rate [Hz].
+        latency_s: Configured capture-to-availability delay [s], or None for measured.
+    """
+
+    def __init__(
+        self,
+        camera: RenderingCamera,
+        estimator: PoseEstimator,
+        T_base_camera: Pose,
+        T_object_hole: Pose,
+        rate_hz: float,
+        latency_s: float | None,
+    ):
+        self.camera = camera
+        self.estimator = estimator
+        self.T_base_camera = T_base_camera
+        self.T_object_hole = T_object_hole
+        self.period_s = 1.0 / rate_hz
+        self.latency_s = latency_s
+        self.next_capture_s = 0.0
+        self._in_flight: deque[TargetObservation] = deque()
+        self.captures = 0
+
+    def poll(self, now_s: float) -> list[TargetObservation]:
+        if now_s + 1e-9 >= self.next_capture_s:
+            frame = self.camera.capture()
+            est = self.estimator.track(
+                frame.intrinsics.K, frame.rgb, frame.depth_m, frame.capture_time_s
+            )
+            self.captures += 1
+            obs = to_observation(est, self.T_base_camera, self.T_object_hole, self.latency_s)
+            self._in_flight.append(obs)
+            self.next_capture_s += self.period_s
+            while self.next_capture_s <= now_s:
+                self.next_capture_s += self.period_s
+        out = []
+        while self._in_flight and self._in_flight[0].available_time_s <= now_s + 1e-9:
+            out.append(self._in_flight.popleft())
+        return out

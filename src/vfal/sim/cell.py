@@ -20,6 +20,7 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import mujoco
@@ -35,6 +36,9 @@ from vfal.sim.mjcf import MM, OCCLUDER_PARKED_M, build_mjcf
 from vfal.sim.position_controller import ReferenceFilter
 from vfal.sim.pushnut import FinForce, Pushnut, draw_nut_params
 from vfal.spatial import Pose, Wrench, cross3
+
+if TYPE_CHECKING:
+    from vfal.sim.camera import SimCamera
 
 FloatArray = NDArray[np.float64]
 GRAVITY_M_S2 = 9.81
@@ -150,7 +154,7 @@ class SimCell:
         )
         self.robot = SimRobot(self)
         self.ft = SimWrenchSensor(self)
-        self._camera: object | None = None
+        self._camera: SimCamera | None = None
         self.reset(scenario.seed if seed is None else seed)
 
     # -- construction helpers -------------------------------------------------------------
@@ -519,7 +523,7 @@ class SimCell:
         w[4] -= L * w[0]
         return w
 
-    def camera(self) -> object:
+    def camera(self) -> SimCamera:
         """The RGB-D camera (created on first use; rendering needs MUJOCO_GL=egl headless)."""
         if self._camera is None:
             from vfal.sim.camera import SimCamera
