@@ -150,7 +150,10 @@ def test_stream_motion_force_source(chain: Chain) -> None:
     cfg = FakeControllerConfig(force_in_status=True, wrench_model=lambda T: WRENCH_SENSOR + offset)
     with FakeController(cfg) as fake:
         client = StreamMotionClient(
-            StreamMotionConfig(host="127.0.0.1", port=fake.port, request_force=True), chain
+            # The protocol's deepest buffer (9 commands, 72 ms), as the session tests use: this
+            # test is about force data, and must not fail on a 2-core machine's scheduling.
+            StreamMotionConfig(host="127.0.0.1", port=fake.port, request_force=True, start_move=9),
+            chain,
         )
         client.connect()
         client.start()

@@ -98,7 +98,11 @@ def test_rmi_launches_the_streaming_program(chain: Chain) -> None:
             rmi_client.initialize()
             rmi_client.call_program()
             client = StreamMotionClient(
-                StreamMotionConfig(host="127.0.0.1", port=fake.port, reply_timeout_s=1.0), chain
+                # start_move 9: no missed-command alarm from a busy 2-core test machine.
+                StreamMotionConfig(
+                    host="127.0.0.1", port=fake.port, reply_timeout_s=1.0, start_move=9
+                ),
+                chain,
             )
             client.connect()
             client.start()  # would time out without the program (see test_stream_session)
