@@ -21,9 +21,18 @@ from vfal.scenario import Scenario
 from vfal.spatial import Pose
 
 MM = 1e-3
-# MuJoCo's geom groups: panel geoms collide with nut geoms only.
-_PANEL = 'contype="1" conaffinity="2"'
-_NUT = 'contype="2" conaffinity="1"'
+# Collision filtering (MuJoCo collides a pair if contype1 & conaffinity2 or contype2 &
+# conaffinity1). Panel geoms carry a type bit and no affinity, nut geoms an affinity mask and
+# no type: so only nut-panel pairs are ever tested, and each nut part only against the panel
+# parts it can reach. The core, held in the bore within the clearance, can only touch the bore
+# (the chamfer widens above it and the outer ring starts 1 mm beyond the chamfer): sparing
+# it the 48 other boxes around it halves the narrowphase work while it is in the hole.
+_BORE = 'contype="1" conaffinity="0"'
+_CHAMFER = 'contype="2" conaffinity="0"'
+_PLATE = 'contype="4" conaffinity="0"'
+_NUT_CORE = 'contype="0" conaffinity="1"'
+_NUT_TIP = 'contype="0" conaffinity="7"'  # the lead-in meets the plate, chamfer and bore
+_NUT_FEET = 'contype="0" conaffinity="4"'  # the head seats on the plate
 _VISUAL = 'contype="0" conaffinity="0"'
 SENSOR_LENGTH_M = 0.045  # FS-15iA body height, flange to tool plate (datasheet class figure)
 TOOL_MOUNT_MASS_KG = 0.35  # sensor tool plate + rigid part of the printed bowl
@@ -165,9 +174,7 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
         frac = k / (n_sph - 1)
         r_k = tip_r + (core_r - tip_r) * frac
         z_k = r_k if k == 0 else min(tip_len * frac + 0.2 * r_k, tip_len)
-        tip_spheres += (
-            f'<geom name="nut_tip_{k}" type="sphere" size="{r_k:.6g}" pos="0 0 {-z_k:.6g}" {_NUT}/>'
-        )
+        tip_spheres += f'<geom name="nut_tip_{k}" type="sphere" size="{r_k:.6g}" pos="0 0 {-z_k:.6g}" {_NUT_TIP}/>'
     # The AprilTag faces tool-mount +y, which is world -y (towards the default camera) at the
     # start pose, beside the sensor body: high enough that it stays clear of the camera's view
     # of the base during an insertion, square to the camera for calibration poses, and on a
@@ -181,7 +188,7 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
     foot_at = 0.9 * hh  # on the full-thickness panel, clear of the chamfer
     head_feet = "".join(
         f'<geom name="nut_head_{k}" type="sphere" size="{foot_r:.6g}" '
-        f'pos="{foot_at * math.cos(a):.6g} {foot_at * math.sin(a):.6g} {head_z - foot_r:.6g}" {_NUT}/>'
+        f'pos="{foot_at * math.cos(a):.6g} {foot_at * math.sin(a):.6g} {head_z - foot_r:.6g}" {_NUT_FEET}/>'
         for k, a in enumerate((math.pi / 4, 3 * math.pi / 4, 5 * math.pi / 4, 7 * math.pi / 4))
     )
     return f"""
@@ -205,7 +212,7 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
     <site name="nut_tip" pos="0 0 0" size="0.001"/>
     <geom type="mesh" mesh="nut_tip_cone" {_VISUAL} rgba="0.95 0.95 0.9 1"/>
     {tip_spheres}
-    <geom name="nut_core" type="capsule" fromto="0 0 {-tip_len:.6g} 0 0 {head_z - 0.5 * MM:.6g}" size="{core_r:.6g}" {_NUT} rgba="0.95 0.95 0.9 1"/>
+    <geom name="nut_core" type="capsule" fromto="0 0 {-tip_len:.6g} 0 0 {head_z - 0.5 * MM:.6g}" size="{core_r:.6g}" {_NUT_CORE} rgba="0.95 0.95 0.9 1"/>
     <geom name="nut_head" type="box" size="{hh:.6g} {hh:.6g} {0.75 * MM:.6g}" pos="0 0 {head_z - 0.75 * MM:.6g}" {_VISUAL} rgba="0.9 0.9 0.85 1"/>
     {head_feet}
     {fins}
@@ -248,14 +255,14 @@ def _panel_xml(scn: Scenario, geo: CellGeometry) -> str:
         half_tan = (r_h + w_in) * math.tan(math.pi / n)
         parts.append(
             f'<geom type="box" size="{w_in / 2:.6g} {half_tan:.6g} {(t - c) / 2:.6g}" '
-            f'pos="{rc * ca:.9g} {rc * sa:.9g} {-(t + c) / 2:.9g}" quat="{quat}" {_PANEL} material="panel"/>'
+            f'pos="{rc * ca:.9g} {rc * sa:.9g} {-(t + c) / 2:.9g}" quat="{quat}" {_BORE} material="panel"/>'
         )
         # Outer ring at full thickness, from r_out outwards.
         ro = r_out + w_out / 2
         half_tan_o = (r_out + w_out) * math.tan(math.pi / n)
         parts.append(
             f'<geom type="box" size="{w_out / 2:.6g} {half_tan_o:.6g} {t / 2:.6g}" '
-            f'pos="{ro * ca:.9g} {ro * sa:.9g} {-t / 2:.9g}" quat="{quat}" {_PANEL} material="panel"/>'
+            f'pos="{ro * ca:.9g} {ro * sa:.9g} {-t / 2:.9g}" quat="{quat}" {_PLATE} material="panel"/>'
         )
         if c > 0:
             # Chamfer: a box whose inner face runs from (r_h, -c) to (r_h + c, 0), extending
@@ -270,7 +277,7 @@ def _panel_xml(scn: Scenario, geo: CellGeometry) -> str:
             half_tan_c = (r_h + c + w_in) * math.tan(math.pi / n)
             parts.append(
                 f'<geom type="box" size="{d / 2:.6g} {half_tan_c:.6g} {L / 2:.6g}" '
-                f'pos="{cr * ca:.9g} {cr * sa:.9g} {cz:.9g}" quat="{_f(q)}" {_PANEL} material="panel"/>'
+                f'pos="{cr * ca:.9g} {cr * sa:.9g} {cz:.9g}" quat="{_f(q)}" {_CHAMFER} material="panel"/>'
             )
     s = 0.012  # half size of the square cut the outer ring fills [m]; it reaches > s*sqrt2
     size = 0.06
@@ -282,7 +289,7 @@ def _panel_xml(scn: Scenario, geo: CellGeometry) -> str:
     ):
         parts.append(
             f'<geom type="box" size="{hx:.6g} {hy:.6g} {t / 2:.6g}" pos="{sx:.6g} {sy:.6g} {-t / 2:.6g}" '
-            f'{_PANEL} material="panel"/>'
+            f'{_PLATE} material="panel"/>'
         )
     # The carrier under the panel (looks and depth only): four walls leave room for the nut.
     for sx, sy, hx, hy in (
