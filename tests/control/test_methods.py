@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from vfal.control import METHODS, Stage, VFALController, method_config, method_names
-from vfal.control.config import ContactPolicy, TerminalVelocity
+from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
 from vfal.control.lml import prior_G
 
 from .synthetic_cell import SyntheticCell, run_closed_loop, stage_sequence
@@ -38,8 +38,10 @@ def test_every_method_completes_a_static_insertion(name: str) -> None:
     assert complete.cmd.info.fin_peaks == 8
 
 
-def _insert_records(name: str, **cell_kw: object) -> tuple[VFALController, list]:  # type: ignore[type-arg]
-    ctl = VFALController(method_config(name))
+def _insert_records(
+    name: str, base: ControllerConfig | None = None, **cell_kw: object
+) -> tuple[VFALController, list]:  # type: ignore[type-arg]
+    ctl = VFALController(method_config(name, base))
     records = run_closed_loop(ctl, SyntheticCell(**cell_kw))  # type: ignore[arg-type]
     return ctl, [r for r in records if r.cmd.stage is Stage.INSERT]
 
@@ -58,7 +60,11 @@ def test_force_only_methods_hold_the_pre_contact_velocity() -> None:
         cfg = method_config(name)
         assert cfg.insertion.lambda_reg == 0.0
         assert cfg.method.terminal_velocity is TerminalVelocity.PRE_CONTACT
-        _, insert = _insert_records(name, hole_velocity_m_s=v)
+        # The velocity feed-forward alone (the command shaping of docs/control.md off: no
+        # low-pass of the terminal twist, no velocity term from the control u), so that its
+        # source is what is tested; the shaping adds to it, tested below.
+        plain = ControllerConfig(terminal_velocity_smoothing_s=0.0, contact_velocity_gain_per_s=0.0)
+        _, insert = _insert_records(name, plain, hole_velocity_m_s=v)
         twists = np.array([r.cmd.twist_base_tool_terminal for r in insert])
         # One lateral velocity for the whole contact stage: the filter's prediction at
         # contact; along the hole axis (world -z) the insertion speed is added while going in.
@@ -68,6 +74,23 @@ def test_force_only_methods_hold_the_pre_contact_velocity() -> None:
         np.testing.assert_allclose(twists[0][:2], v[:2], atol=1e-3)
         speed = method_config(name).insertion.insert_speed_m_s
         assert np.all((np.abs(twists[:, 2]) < 1e-9) | (np.abs(twists[:, 2] + speed) < 1e-3))
+
+
+def test_contact_terminal_twist_is_feed_forward_plus_the_controls_velocity_term() -> None:
+    # Default shaping: the terminal twist is the low-passed feed-forward plus gain * u (lateral
+    # and rotational u, task frame N -> base). With the low-pass off, twist - gain * u is the
+    # held pre-contact velocity exactly.
+    v = np.array([0.006, 0.0, 0.0])
+    cfg = ControllerConfig(terminal_velocity_smoothing_s=0.0)
+    ctl, insert = _insert_records("admittance", cfg, hole_velocity_m_s=v)
+    k = cfg.contact_velocity_gain_per_s
+    RN = ctl._N_R
+    fb = np.array([RN[:, :2] @ r.cmd.info.u[:2] * (k / 1000.0) for r in insert])
+    twists = np.array([r.cmd.twist_base_tool_terminal for r in insert])
+    ff = twists[:, :2] - fb[:, :2]
+    np.testing.assert_allclose(ff, np.broadcast_to(ff[0], ff.shape), atol=1e-12)
+    np.testing.assert_allclose(ff[0], v[:2], atol=1e-3)
+    assert np.abs(fb).max() > 0.0  # the term is there
 
 
 def test_vision_decides_without_force() -> None:

@@ -126,7 +126,7 @@ class InsertionConfig(_Frozen):
     insert_speed_m_s: float = Field(0.005, gt=0.0, le=0.05)
     """Insertion speed along z relative to the hole [m/s] (paper: capped z speed; chosen 5
     mm/s, validated below 50 mm/s)."""
-    max_step_lateral_m: float = Field(4e-4, gt=0.0, le=0.01)
+    max_step_lateral_m: float = Field(2e-3, gt=0.0, le=0.01)
     """Step clamp on |u_x|, |u_y| per decision [m] (chosen: 50 mm/s at 125 Hz)."""
     max_step_rotation_rad: float = Field(2e-3, gt=0.0, le=0.1)
     """Step clamp on each rotation component of u per decision [rad] (chosen: 0.25 rad/s)."""
@@ -249,6 +249,24 @@ class ControllerConfig(_Frozen):
     vision_period_s: float = Field(0.05, gt=0.0, le=10.0)
     """Nominal period of the pose estimator [s] (paper: 20 Hz); the synchronous methods scale
     their per-decision steps by it."""
+    terminal_velocity_smoothing_s: float = Field(0.1, ge=0.0, le=10.0)
+    """Time constant of a first-order low-pass on every commanded terminal twist [s] (chosen:
+    the cell's limit stage turns 2 mm/s steps of the terminal velocity into 8 mm reference
+    excursions, a 0.1 s low-pass keeps them below 1 mm; docs/control.md "Command shaping")."""
+    contact_command_smoothing_s: float = Field(0.05, ge=0.0, le=10.0)
+    """Contact stage: the commanded pose moves from the previous command (advanced by its
+    terminal velocity) toward ``measured pose + u`` with this time constant [s] (chosen; 0
+    commands ``measured + u`` directly; docs/control.md "Command shaping")."""
+    contact_velocity_gain_per_s: float = Field(4.0, ge=0.0, le=125.0)
+    """Contact stage: the shaped lateral and rotational control u also enters the terminal
+    velocity as ``gain * u`` [1/s] (chosen: with the position controller's own ~5 /s response
+    to a pose lead this makes the force loop ~9 /s, well below the 20 rad/s of the
+    controller's filter; u/T, i.e. 125 /s, oscillated; docs/control.md "Command shaping")."""
+    learn_executed_offset: bool = True
+    """The LML learning pair's control is the offset the tool really made relative to the
+    hole's predicted motion (measured), not the commanded u (chosen: the position controller
+    executes a commanded offset over ~0.2 s, so the commanded u taught G_u ~ -0.04 N/mm and
+    handed the solve to the vision term; docs/control.md "Command shaping")."""
     method: MethodConfig = MethodConfig()
     lml: LMLConfig = LMLConfig()
     target_filter: TargetFilterConfig = TargetFilterConfig()

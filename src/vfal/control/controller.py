@@ -170,9 +170,11 @@ class VFALController:
         self._N_t = np.zeros(3)
         self._N_RT = np.eye(3)
         self._v_pre = _ZERO6
-        self._anchor: tuple[FloatArray, FloatArray] | None = None  # (p, F) at last learning pair
+        self._anchor: tuple[FloatArray, FloatArray, float, FloatArray] | None = None  # (p, F, t, v)
         self._u_accum = np.zeros(6)
         self._held_wrench: FloatArray | None = None
+        self._twist_f = np.zeros(6)  # low-passed terminal twist actually commanded
+        self._twist_fb = _ZERO6  # contact stage: the control's velocity term, not low-passed
 
     # -- the cycle ----------------------------------------------------------------------------
 
@@ -269,10 +271,15 @@ class VFALController:
                 cmd, lam, u = self._force_insert(now_s, T_tool, F_tool, fresh_force, health)
         else:
             cmd = self._lift_or_retreat(new_stage, now_s)
+        twist_out = self._smooth_twist(cmd.twist)
+        if new_stage in (Stage.CONTACT, Stage.INSERT):
+            twist_out = twist_out + self._twist_fb
+        self._twist_fb = _ZERO6
+        cmd = PoseTarget(cmd.position_m, cmd.rotation, twist_out)
         self._last = cmd
         return ControlCommand(
             Pose(cmd.position_m, cmd.rotation),
-            cmd.twist.copy(),  # the caller's own: some twists are held state (v_pre)
+            cmd.twist.copy(),  # the caller's own: the smoothed twist is held state
             new_stage,
             frozenset(events),
             StepInfo(
@@ -286,6 +293,18 @@ class VFALController:
             ),
         )
 
+    def _smooth_twist(self, twist: FloatArray) -> FloatArray:
+        """First-order low-pass of the commanded terminal twist (docs/control.md, "Command
+        shaping"): the cell's limit stage answers steps of the terminal velocity with
+        millimetre reference excursions; a held zero twist stays zero."""
+        tau = self.config.terminal_velocity_smoothing_s
+        if tau <= 0.0:
+            self._twist_f = np.array(twist, dtype=np.float64)
+        else:
+            a = min(1.0, self.config.control_period_s / tau)
+            self._twist_f = self._twist_f + a * (twist - self._twist_f)
+        return self._twist_f
+
     # -- stages -------------------------------------------------------------------------------
 
     def _hold_on_fault(
@@ -296,6 +315,7 @@ class VFALController:
         if not wrench_ok:
             events.append(Event.FAULT_WRENCH)
         self._faulted = True
+        self._twist_f = np.zeros(6)
         self._anchor = None
         self._u_accum = np.zeros(6)
         if self._last is None:
@@ -415,13 +435,6 @@ class VFALController:
         )
         F = F_tool.reshape(2, 3).dot(R_rel.T).reshape(6)  # force and torque, tool -> N
 
-        if fresh_force:
-            if m.learn_online and self._anchor is not None:
-                p_a, F_a = self._anchor
-                self.model.update_unchecked(np.concatenate([p_a, F_a, self._u_accum, _ONE]), F)
-            self._anchor = (p, F)
-            self._u_accum = np.zeros(6)
-
         T_dec = self._decision_period_s
         # A lost track is never extrapolated: the force-only fallbacks (v_pre, p) take over.
         pred = None
@@ -431,6 +444,21 @@ class VFALController:
             v_ref = pred.twist
         else:
             v_ref = self._v_pre
+
+        if fresh_force:
+            if m.learn_online and self._anchor is not None:
+                p_a, F_a, t_a, v_a = self._anchor
+                if c.learn_executed_offset:
+                    # The offset the tool really made relative to the hole's own motion
+                    # (docs/control.md, "Command shaping"): the position controller executes
+                    # only part of a commanded offset within a cycle.
+                    u_learn = p - p_a - v_a * (now_s - t_a)
+                else:
+                    u_learn = self._u_accum
+                self.model.update_unchecked(np.concatenate([p_a, F_a, u_learn, _ONE]), F)
+            v_n = np.concatenate((NT.dot(v_ref[:3]) * _M_TO_MM, NT.dot(v_ref[3:]) * _RAD_TO_DEG))
+            self._anchor = (p, F, now_s, v_n)
+            self._u_accum = np.zeros(6)
         target_dz_mm = float(RN[:, 2].dot(v_ref[:3])) * (T_dec * _M_TO_MM)
         if pred is not None:
             p_t = np.concatenate(
@@ -463,16 +491,43 @@ class VFALController:
         p_new = p + u
         position = tN + RN.dot(p_new[:3] * (1.0 / _M_TO_MM))
         rotation = RN.dot(exp_so3(p_new[3:] * (1.0 / _RAD_TO_DEG)))
+        position, rotation = self._blend_contact_command(position, rotation, T_dec)
         # Terminal velocity: the target's (paper), plus the insertion speed the z step asks for
         # relative to it. A position controller with a response lag executes an offset from the
         # current pose only partly within one cycle; without the insertion speed in its velocity
         # reference it would creep (the z-speed normalisation would not hold).
+        k_u = c.contact_velocity_gain_per_s
+        if k_u > 0.0:
+            fb = np.zeros(6)
+            fb[:3] = RN[:, :2].dot(u[:2]) * (k_u / _M_TO_MM)
+            fb[3:] = RN.dot(u[3:]) * (k_u / _RAD_TO_DEG)
+            self._twist_fb = fb
         twist = v_ref
         dz_rel_mm = float(u[2]) - target_dz_mm
         if dz_rel_mm != 0.0:
             twist = v_ref.copy()
             twist[:3] += RN[:, 2] * (dz_rel_mm / (T_dec * _M_TO_MM))
         return PoseTarget(position, rotation, twist), lam, u
+
+    def _blend_contact_command(
+        self, position: FloatArray, rotation: FloatArray, T_dec: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """Moves the command laterally (and in rotation) from the previous one, advanced by its
+        terminal velocity over the decision period, toward ``measured + u`` with the time
+        constant ``contact_command_smoothing_s``; along N's z it is ``measured + u`` exactly
+        (docs/control.md, "Command shaping")."""
+        tau = self.config.contact_command_smoothing_s
+        last = self._last
+        if tau <= 0.0 or last is None:
+            return position, rotation
+        b = min(1.0, T_dec / tau)
+        r_prev = last.position_m + last.twist[:3] * T_dec
+        pos = r_prev + b * (position - r_prev)
+        # Along the insertion axis the command stays exact: the z normalisation holds per cycle.
+        z = self._N_R[:, 2]
+        pos = pos + z * float(z.dot(position - pos))
+        rot = exp_so3(b * log_so3(rotation @ last.rotation.T)) @ last.rotation
+        return pos, rot
 
     def _motion_done(self, stage: Stage) -> bool:
         c = self.config
