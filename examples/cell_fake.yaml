@@ -32,3 +32,17 @@ safety:
     max_wrench_age_s: 0.05
     retreat_distance_m: 0.02
     retreat_speed_m_s: 0.02
+# The fake cell's stand-in for a camera (there is none on the fake controller): a hole in the
+# robot base frame, seen at 20 Hz with the simulator's fast-estimator noise and latency.
+# The fake reports zero force (no contact physics): `vfal robot` approaches, descends 30 mm
+# past the entry without contact, lifts and retries, and stops cleanly (docs/hardware.md).
+vision:
+  source: synthetic
+  T_base_hole: {xyz_m: [0.50, -0.12, 0.26], rpy_deg: [180.0, 0.0, 0.0]}
+  motion_amplitude_m: [0.0, 0.0, 0.0]
+  motion_period_s: 10.0
+  rate_hz: 20.0
+  latency_s: 0.08
+  position_noise_m: 0.0007
+  rotation_noise_deg: 0.3
+  seed: 0

@@ -15,6 +15,8 @@ Schema (every field, unit and meaning in docs/hardware.md; example: examples/cel
     tool:
       T_flange_tool: {xyz_m: [0, 0, 0.2], rpy_deg: [0, 0, 0]}
     safety: {...}              # vfal.safety.SafetyConfig
+    vision:                    # the fake cell's synthetic target (vfal robot needs it)
+      T_base_hole: {xyz_m: [0.5, -0.12, 0.26], rpy_deg: [180, 0, 0]}
 
 :func:`load_cell` reads and validates it; a bad file raises :class:`CellFileError` naming the
 file, the field, the value and what is allowed, before anything is opened or sent.
@@ -23,6 +25,7 @@ file, the field, the value and what is allowed, before anything is opened or sen
 from __future__ import annotations
 
 import ipaddress
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -162,6 +165,47 @@ class ToolSection(BaseModel):
     T_flange_tool: PoseConfig = PoseConfig()
 
 
+class SyntheticTargetSection(BaseModel):
+    """The fake cell's stand-in for a camera: a hole pose in the robot base frame, optionally
+    moving, seen with noise and latency (there is no camera on the fake controller).
+
+    The pose at capture time ``t`` is ``T_base_hole`` shifted by
+    ``motion_amplitude_m * sin(2 pi t / motion_period_s)`` (base frame), then perturbed by
+    white Gaussian noise; it becomes available ``latency_s`` after capture. Defaults are the
+    simulator's ``fast`` estimator figures (scenario ``vision`` section).
+
+    Attributes:
+        source: ``synthetic`` (the only source until a camera driver exists).
+        T_base_hole: Hole frame in the base frame: origin at the entry, +z into the hole.
+        motion_amplitude_m: Amplitude of a sinusoidal motion per base axis [m].
+        motion_period_s: Period of that motion [s].
+        rate_hz: Capture rate [Hz] (paper: 20).
+        latency_s: Capture-to-availability delay [s].
+        position_noise_m: Std of each position component [m].
+        rotation_noise_deg: Std of each rotation-vector component [deg].
+        seed: Seed of the noise.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    source: Literal["synthetic"] = "synthetic"
+    T_base_hole: PoseConfig
+    motion_amplitude_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    motion_period_s: float = Field(default=10.0, gt=0.0, le=3600.0)
+    rate_hz: float = Field(default=20.0, gt=0.0, le=125.0)
+    latency_s: float = Field(default=0.08, ge=0.0, le=0.4)
+    position_noise_m: float = Field(default=7e-4, ge=0.0, le=0.01)
+    rotation_noise_deg: float = Field(default=0.3, ge=0.0, le=5.0)
+    seed: int = Field(default=0, ge=0)
+
+    @field_validator("motion_amplitude_m")
+    @classmethod
+    def _amplitude(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if not all(math.isfinite(x) and 0.0 <= x <= 0.2 for x in v):
+            raise ValueError(f"every component must be in [0, 0.2] m, got {v}")
+        return v
+
+
 class CellConfig(BaseModel):
     """A whole cell. See the module docstring and docs/hardware.md."""
 
@@ -172,6 +216,22 @@ class CellConfig(BaseModel):
     ft: FTSection = FTSection()
     tool: ToolSection = ToolSection()
     safety: SafetyConfig = SafetyConfig()
+    vision: SyntheticTargetSection | None = None
+
+    @model_validator(mode="after")
+    def _target_in_workspace(self) -> CellConfig:
+        if self.vision is None:
+            return self
+        p = self.vision.T_base_hole.xyz_m
+        a = self.vision.motion_amplitude_m
+        box = self.safety.workspace
+        for i, axis in enumerate("xyz"):
+            if not (box.min_m[i] <= p[i] - a[i] and p[i] + a[i] <= box.max_m[i]):
+                raise ValueError(
+                    f"vision.T_base_hole {axis} = {p[i]} m (+- {a[i]} m of motion) leaves "
+                    f"safety.workspace [{box.min_m[i]}, {box.max_m[i]}] m"
+                )
+        return self
 
     def addresses(self) -> list[tuple[str, int, str]]:
         """Every (host, port, protocol) a driver built from this cell may send to."""

@@ -14,7 +14,7 @@ import time
 
 import typer
 
-from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig
+from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig, FaultInjection
 from vfal.drivers.fanuc.rmi import FakeRMIServer
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
@@ -34,6 +34,9 @@ def fake_controller(
         False, help="Ignore start packets until STREAM_MOTN is launched over RMI."
     ),
     force: bool = typer.Option(False, help="Send status type 204 (zero force)."),
+    force_lost_at: float | None = typer.Option(
+        None, help="Fault: statuses carry no force from this many seconds after start on."
+    ),
     seconds: float | None = typer.Option(None, help="Stop after this long (default: Ctrl-C)."),
     summary_json: bool = typer.Option(False, help="Print a JSON summary on exit."),
 ) -> None:
@@ -48,7 +51,11 @@ def fake_controller(
     sys.setswitchinterval(0.0005)
     try:
         cfg = FakeControllerConfig(
-            host=host, port=port, require_program=require_program, force_in_status=force
+            host=host,
+            port=port,
+            require_program=require_program,
+            force_in_status=force,
+            faults=FaultInjection(force_lost_at_s=force_lost_at),
         )
         fake = FakeController(cfg)
     except (ValueError, OSError) as e:

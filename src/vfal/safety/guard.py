@@ -51,6 +51,7 @@ _SQRT3 = math.sqrt(3.0)
 _TAU_POSITION_CYCLES = 8.0  # position-loop time constant [cycles]; see jerk_limiter tests
 _TAU_VELOCITY_CYCLES = 2.0  # velocity-loop time constant [cycles]
 _RETREAT_DONE_M = 1e-4  # [m]: retreat target reached within 0.1 mm
+_AT_REST_M_S = 1e-6  # [m/s + rad/s]: set-point speed counted as stopped (1 um/s)
 
 
 class SafetyState(Enum):
@@ -163,6 +164,25 @@ class SafetyLayer:
 
     def tool_state(self) -> ToolState:
         return self.__backend.tool_state()
+
+    def hold(self, kind: str, detail: str) -> None:
+        """Latches HOLD from outside the layer (the runtime's watchdog): from the next
+        :meth:`command` on, the set-point brakes to rest at the configured limits. A RETREAT or
+        STOPPED stays as it is."""
+        self._latch(SafetyState.HOLD, kind, detail)
+
+    @property
+    def at_rest(self) -> bool:
+        """The forwarded set-point has stopped (True before the first command)."""
+        if self._pos is None or self._rot is None:
+            return True
+        v = float(np.linalg.norm(self._pos.velocity)) + float(np.linalg.norm(self._rot.velocity))
+        return v < _AT_REST_M_S
+
+    @property
+    def last_wrench_time_s(self) -> float | None:
+        """When the layer last received a wrench sample [s, layer clock] (None: never)."""
+        return self._last_wrench_s
 
     def resume(self) -> bool:
         """Clears a HOLD (True); a RETREAT or STOPPED stays (False)."""

@@ -22,7 +22,8 @@ it with every fault):
   fake and the simulator agree on every pose.
 
 Fault injection (:class:`FaultInjection`): status loss, duplicates, reordering, late statuses,
-truncated and malformed datagrams, command loss, and error / e-stop bits at given times.
+truncated and malformed datagrams, command loss, error / e-stop bits and the loss of force data
+at given times.
 """
 
 from __future__ import annotations
@@ -70,6 +71,8 @@ class FaultInjection:
         command_loss: A received command is dropped.
         error_at_s: Set the in-error bit (alarm FAKE-ERROR) this long after the start packet.
         estop_at_s: E-stop (SRVO-001): the arm stops dead and the e-stop bit is set.
+        force_lost_at_s: From this time on statuses carry no force (type 202 instead of 204):
+            the force sensor dropped out while the arm keeps streaming (a stale sensor).
     """
 
     seed: int = 0
@@ -83,6 +86,7 @@ class FaultInjection:
     command_loss: float = 0.0
     error_at_s: float | None = None
     estop_at_s: float | None = None
+    force_lost_at_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -505,7 +509,9 @@ class FakeController:
         if self._motion_started and np.any(self._v != 0):
             bits |= pk.StatusBits.IN_MOTION
         force = None
-        if self.config.force_in_status:
+        lost_at = self.config.faults.force_lost_at_s
+        force_lost = lost_at is not None and now - self._t_start >= lost_at
+        if self.config.force_in_status and not force_lost:
             model = self.config.wrench_model
             force = model(T) if model is not None else np.zeros(6)
         return pk.StatusPacket(

@@ -188,6 +188,11 @@ class NetFTSensor:
     def read(self) -> list[Wrench]:
         return self._buffer.drain()
 
+    @property
+    def bias_sensor(self) -> FloatArray:
+        """The zeroing bias, (6,) raw sensor units in the sensor frame [N, N m]."""
+        return self._buffer.bias_sensor
+
     def zero(self) -> None:
         self._buffer.zero()
 

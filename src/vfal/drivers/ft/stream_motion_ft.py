@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from vfal.drivers.fanuc.stream_motion.client import StreamMotionClient
-from vfal.drivers.ft.base import BiasedWrenchBuffer
+from vfal.drivers.ft.base import BiasedWrenchBuffer, FloatArray
 from vfal.drivers.ft.mounting import SensorMounting
 from vfal.spatial import Wrench
 
@@ -30,6 +30,11 @@ class StreamMotionWrenchSource:
         for s in self._client.take_force_samples():
             self._buffer.push(s.time_s, s.force)
         return self._buffer.drain()
+
+    @property
+    def bias_sensor(self) -> FloatArray:
+        """The zeroing bias, (6,) raw sensor units in the sensor frame [N, N m]."""
+        return self._buffer.bias_sensor
 
     def zero(self) -> None:
         for s in self._client.take_force_samples():

@@ -1,0 +1,448 @@
+"""One session on a robot cell (``vfal robot --cell cell.yaml``): connect, run one insertion
+task with the VFAL controller in the real-time loop, stop cleanly, summarise.
+
+Steps; every refusal raises :class:`SessionRefused` naming the problem, before any motion::
+
+    1. cell checks     a `vision` section (the target), a force source other than `none`
+    2. RMI             FRC_Connect, FRC_Initialize, FRC_Call STREAM_MOTN  (controller.use_rmi)
+    3. Stream Motion   capability (protocol version 3, period), start_move, 18 threshold queries
+                       (the limits), force-sensor config; start packet, first status checked
+    4. settle, zero    hold the start pose for zero_window + 5 cycles, zero the F/T sensor
+    5. task            RealtimeLoop(ControlLoop(SafetyLayer, its wrench view, VisionWorker,
+                       MonotonicClock, VFALController(method_config("vfal")))) until the task
+                       ends (DONE / FAILED), the time limit, or the watchdog; then brake to rest
+    6. stop            client.stop() (brake, is_last_command, stop packet), close; RMI
+                       FRC_Disconnect (kept open while streaming: closing it may end STREAM_MOTN)
+
+``dry_run``: 1 (the file only), RMI FRC_Connect + FRC_GetStatus + FRC_Disconnect, Stream
+Motion capability and threshold queries; no program launch, no start packet, no command.
+
+Only the cell file's addresses are used (the drivers' sockets are connected to them).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vfal.control import VFALController, method_config
+from vfal.control.stages import Stage
+from vfal.drivers.cell import CellConfig
+from vfal.drivers.fanuc.rmi import RMIClient, RMIError
+from vfal.drivers.fanuc.stream_motion import packets as pk
+from vfal.drivers.fanuc.stream_motion.client import (
+    StreamMotionClient,
+    StreamMotionError,
+)
+from vfal.drivers.ft import NetFTError, NetFTSensor, NoSampleError, StreamMotionWrenchSource
+from vfal.drivers.realtime_clock import MonotonicClock
+from vfal.kinematics import Chain, load_crx10ia_l
+from vfal.runtime.loop import Controller, ControlLoop, Cycle
+from vfal.runtime.realtime import (
+    FAULT_REASONS,
+    RealtimeLoop,
+    StopReason,
+    SyntheticHoleCamera,
+    TimedController,
+    VisionWorker,
+    WatchdogConfig,
+)
+from vfal.safety import SafetyLayer, SafetyState
+
+STAGE_ORDER = (
+    Stage.WAIT_TARGET,
+    Stage.APPROACH,
+    Stage.DESCEND,
+    Stage.CONTACT,
+    Stage.INSERT,
+    Stage.COMPLETE,
+    Stage.LIFT,
+    Stage.DONE,
+)
+"""The task's stages in the order a successful insertion passes them; ``stage_reached`` is the
+furthest of these a session saw (recovery stages are listed in ``stages`` only)."""
+
+SETTLE_EXTRA_CYCLES = 5
+"""Cycles held beyond the zeroing window before zeroing (the first statuses may carry none)."""
+
+GIL_SWITCH_INTERVAL_S = 0.0005
+"""The session's threads share one interpreter; the default 5 ms GIL slice is most of a cycle."""
+
+
+class SessionRefused(RuntimeError):
+    """The session cannot start: bad cell, unreachable address, wrong version, no force data."""
+
+
+@dataclass
+class SessionSummary:
+    """What ``vfal robot --json`` prints (fields documented in docs/hardware.md)."""
+
+    cell: str
+    dry_run: bool
+    controller: str
+    control_period_s: float | None = None
+    start_move: int | None = None
+    limits: dict[str, Any] | None = None
+    rmi_status: dict[str, Any] | None = None
+    stage_reached: str | None = None
+    stages: list[str] = field(default_factory=list)
+    inserted: bool = False
+    stop_reason: str | None = None
+    stop_detail: str | None = None
+    watchdog: dict[str, Any] | None = None
+    duration_s: float = 0.0
+    cycles: int = 0
+    missed_deadlines: int = 0
+    jitter_p50_ms: float = 0.0
+    jitter_p99_ms: float = 0.0
+    jitter_max_ms: float = 0.0
+    jitter_histogram: dict[str, Any] | None = None
+    controller_step_p50_ms: float | None = None
+    controller_step_p99_ms: float | None = None
+    controller_step_max_ms: float | None = None
+    packets_sent: int = 0
+    packets_received: int = 0
+    sequence_gaps: int = 0
+    command_timeouts: int = 0
+    ik_failures: int = 0
+    alarms: list[str] = field(default_factory=list)
+    safety_events: list[dict[str, Any]] = field(default_factory=list)
+    vision: dict[str, Any] | None = None
+    ft_bias_sensor: list[float] | None = None
+
+    @property
+    def faulted(self) -> bool:
+        return self.stop_reason is not None and StopReason(self.stop_reason) in FAULT_REASONS
+
+    def to_json(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items()}
+
+
+def _limits_json(client: StreamMotionClient) -> dict[str, Any]:
+    assert client.limits is not None and client.capability is not None
+    j = client.limits.joints
+    cap = client.capability
+    return {
+        "joint_velocity_deg_s": np.round(np.rad2deg(j.velocity), 3).tolist(),
+        "joint_acceleration_deg_s2": np.round(np.rad2deg(j.acceleration), 3).tolist(),
+        "joint_jerk_deg_s3": np.round(np.rad2deg(j.jerk), 3).tolist(),
+        "tcp_speed_mm_s": client.limits.tcp_speed_m_s * 1000.0,
+        "limit_margin": client.config.limit_margin,
+        "protocol_version": cap.version_no,
+        "sampling_rate_ms": client.control_period_s * 1000.0,
+    }
+
+
+def _check_cell(cell: CellConfig, dry_run: bool) -> None:
+    if dry_run:
+        return
+    if cell.vision is None:
+        raise SessionRefused(
+            f"cell {cell.name!r} has no `vision` section: the task needs a target (on the fake "
+            "cell, `vision: {source: synthetic, T_base_hole: ...}`; see examples/cell_fake.yaml)"
+        )
+    if cell.ft.source == "none":
+        raise SessionRefused(
+            f"cell {cell.name!r}: ft.source is `none`; the VFAL controller needs a wrist F/T "
+            "sensor (`stream_motion` or `netft`)"
+        )
+
+
+class RobotSession:
+    """One session on ``cell`` (see the module docstring).
+
+    Args:
+        cell: The validated cell file.
+        controller: The task's controller (default: ``VFALController(method_config("vfal"))``).
+        watchdog: Watchdog thresholds (default: :class:`WatchdogConfig`).
+        stop_at_task_end: End when the controller reaches DONE or FAILED (benchmarks that
+            keep a controller busy pass False and rely on ``seconds``).
+        log: Progress lines (stderr in the CLI).
+    """
+
+    def __init__(
+        self,
+        cell: CellConfig,
+        *,
+        controller: Controller | None = None,
+        watchdog: WatchdogConfig | None = None,
+        stop_at_task_end: bool = True,
+        log: Callable[[str], None] = lambda _: None,
+    ) -> None:
+        self.cell = cell
+        self.controller = TimedController(
+            controller if controller is not None else VFALController(method_config("vfal"))
+        )
+        self.watchdog = watchdog if watchdog is not None else WatchdogConfig()
+        self.stop_at_task_end = stop_at_task_end
+        self.log = log
+        self.clock = MonotonicClock()
+        self.chain = Chain(load_crx10ia_l(), cell.tool.T_flange_tool.to_pose())
+        c = cell.controller
+        self.summary = SessionSummary(cell.name, False, f"{c.host}:{c.port}")
+        self.realtime: RealtimeLoop | None = None
+        self.layer: SafetyLayer | None = None
+        self._stages: list[Stage] = []
+        self._source: StreamMotionWrenchSource | NetFTSensor | None = None
+
+    # ----------------------------------------------------------------- entry points
+
+    def dry_run(self) -> SessionSummary:
+        """Validates connectivity and reads the limits; sends no motion."""
+        s = self.summary
+        s.dry_run = True
+        ctrl = self.cell.controller
+        if ctrl.use_rmi:
+            rmi = RMIClient(ctrl.rmi())
+            try:
+                rmi.connect()
+                s.rmi_status = rmi.status()
+            except RMIError as e:
+                raise SessionRefused(f"RMI: {e}") from e
+            finally:
+                rmi.close()
+            self.log(f"RMI at {ctrl.host}:{ctrl.rmi_port}: {s.rmi_status}")
+        client = self._client()
+        try:
+            self._connect(client)
+        finally:
+            client.close()
+        s.packets_sent = client.stats.packets_sent
+        s.packets_received = client.stats.packets_received
+        return s
+
+    def run(self, seconds: float) -> SessionSummary:
+        """One task of at most ``seconds`` on the real clock; see the module docstring."""
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise ValueError(f"seconds: {seconds} must be > 0")
+        _check_cell(self.cell, dry_run=False)
+        old_switch = sys.getswitchinterval()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        rmi: RMIClient | None = None
+        client = self._client()
+        netft: NetFTSensor | None = None
+        vision: VisionWorker | None = None
+        try:
+            rmi = self._launch_program()
+            try:
+                self._connect(client)
+                self._start(client)
+            except SessionRefused:
+                if rmi is not None:
+                    self._abort_program(rmi)
+                raise
+            source, netft = self._wrench_source(client)
+            self._source = source
+            vision = self._vision()
+            self._task(client, source, vision, seconds)
+        finally:
+            client.stop()
+            client.close()
+            if netft is not None:
+                netft.close()
+            if vision is not None:
+                vision.stop()
+            if rmi is not None:
+                rmi.close()
+            sys.setswitchinterval(old_switch)
+            self._finish(client, vision)
+        return self.summary
+
+    # ----------------------------------------------------------------- steps
+
+    def _client(self) -> StreamMotionClient:
+        cfg = self.cell.controller.stream_motion(
+            request_force=self.cell.ft.source == "stream_motion"
+        )
+        return StreamMotionClient(cfg, self.chain, self.clock)
+
+    def _launch_program(self) -> RMIClient | None:
+        ctrl = self.cell.controller
+        if not ctrl.use_rmi:
+            return None
+        rmi = RMIClient(ctrl.rmi())
+        try:
+            rmi.connect()
+            rmi.initialize()
+            rmi.call_program()
+        except RMIError as e:
+            rmi.close()
+            raise SessionRefused(f"RMI: {e}") from e
+        self.log(f"RMI: STREAM_MOTN launched on {ctrl.host}:{ctrl.rmi_port}")
+        return rmi
+
+    @staticmethod
+    def _abort_program(rmi: RMIClient) -> None:
+        try:
+            rmi.abort()
+        except RMIError:
+            pass  # best effort: the program waits at IBGN and moves nothing
+
+    def _connect(self, client: StreamMotionClient) -> None:
+        try:
+            client.connect()
+        except StreamMotionError as e:
+            raise SessionRefused(f"Stream Motion: {e}") from e
+        s = self.summary
+        s.control_period_s = client.control_period_s
+        assert client.capability is not None
+        s.start_move = client.capability.start_move
+        s.limits = _limits_json(client)
+        self.log(f"Stream Motion at {s.controller}: version {pk.PROTOCOL_VERSION}, limits read")
+
+    def _start(self, client: StreamMotionClient) -> None:
+        inner = self.controller.inner
+        if not isinstance(inner, VFALController):
+            pass
+        elif abs((ctrl_period := inner.config.control_period_s) - client.control_period_s) > 1e-9:
+            raise SessionRefused(
+                f"the controller reports a {client.control_period_s * 1e3:g} ms cycle; the VFAL "
+                f"controller is configured for {ctrl_period * 1e3:g} ms"
+            )
+        try:
+            client.start()
+        except StreamMotionError as e:
+            raise SessionRefused(f"Stream Motion: {e}") from e
+
+    def _wrench_source(
+        self, client: StreamMotionClient
+    ) -> tuple[StreamMotionWrenchSource | NetFTSensor, NetFTSensor | None]:
+        ft = self.cell.ft
+        if ft.source == "stream_motion":
+            return StreamMotionWrenchSource(client, ft.mounting(), ft.zero_window), None
+        sensor = NetFTSensor(ft.netft(), ft.mounting(), self.clock, ft.zero_window)
+        try:
+            sensor.start()
+        except NetFTError as e:
+            raise SessionRefused(f"Net F/T: {e}") from e
+        return sensor, sensor
+
+    def _vision(self) -> VisionWorker:
+        v = self.cell.vision
+        assert v is not None
+        cam = SyntheticHoleCamera(
+            v.T_base_hole.to_pose(),
+            np.array(v.motion_amplitude_m),
+            v.motion_period_s,
+            v.latency_s,
+            v.position_noise_m,
+            math.radians(v.rotation_noise_deg),
+            v.seed,
+        )
+        return VisionWorker(cam, self.clock, v.rate_hz).start()
+
+    def _settle_and_zero(self, layer: SafetyLayer) -> None:
+        """Holds the start pose while the sensor fills its zeroing window, then zeroes it."""
+        wrenches = layer.wrench_source
+        assert wrenches is not None
+        T_start = layer.tool_state().T_base_tool
+        dt = layer.control_period_s
+        t = self.clock.now_s()
+        for _ in range(self.cell.ft.zero_window + SETTLE_EXTRA_CYCLES):
+            layer.command(T_start, np.zeros(6))
+            t += dt
+            self.clock.sleep_until(t)
+        try:
+            wrenches.zero()
+        except NoSampleError as e:
+            raise SessionRefused(
+                f"no force data from ft.source {self.cell.ft.source!r}: {e} (Stream Motion: is "
+                "the sensor configured for status type 204? the fake needs --force)"
+            ) from e
+        wrenches.read()  # samples from before the zero carry no bias: drop them
+        if layer.state is SafetyState.HOLD:
+            layer.resume()  # a stale-sensor hold while the first samples arrived, at rest
+        if layer.state is not SafetyState.OK:
+            raise SessionRefused(f"safety layer {layer.state.value} before the task started")
+
+    def _task(
+        self,
+        client: StreamMotionClient,
+        source: StreamMotionWrenchSource | NetFTSensor,
+        vision: VisionWorker,
+        seconds: float,
+    ) -> None:
+        layer = SafetyLayer(
+            client,
+            self.cell.safety,
+            wrench_source=source,
+            chain=self.chain,
+            q_seed_rad=client.joint_positions_rad(),
+            clock=self.clock,
+        )
+        self.layer = layer
+        self._settle_and_zero(layer)
+        wrenches = layer.wrench_source
+        assert wrenches is not None
+        loop = ControlLoop(
+            layer, wrenches, vision, self.clock, self.controller, layer.control_period_s
+        )
+        self.realtime = RealtimeLoop(
+            loop,
+            layer,
+            self.watchdog,
+            backend_fault=lambda: client.fault,
+            on_cycle=self._on_cycle,
+            max_duration_s=seconds,
+        )
+        self.log(f"task started ({seconds:g} s at most)")
+        self.realtime.run()
+
+    def _on_cycle(self, c: Cycle) -> StopReason | None:
+        stage = c.command.stage
+        if not self._stages or self._stages[-1] is not stage:
+            self._stages.append(stage)
+            self.log(f"{c.time_s:8.3f} s  stage {stage.value}")
+        if not self.stop_at_task_end:
+            return None
+        if stage is Stage.DONE:
+            return StopReason.COMPLETED
+        if stage is Stage.FAILED:
+            return StopReason.TASK_FAILED
+        return None
+
+    def _finish(self, client: StreamMotionClient, vision: VisionWorker | None) -> None:
+        s = self.summary
+        st = client.stats
+        s.packets_sent, s.packets_received = st.packets_sent, st.packets_received
+        s.sequence_gaps, s.command_timeouts = st.sequence_gaps, st.command_timeouts
+        s.ik_failures = st.ik_failures
+        s.alarms = list(st.faults)
+        s.stages = [x.value for x in self._stages]
+        reached = [x for x in self._stages if x in STAGE_ORDER]
+        if reached:
+            s.stage_reached = max(reached, key=STAGE_ORDER.index).value
+        s.inserted = Stage.COMPLETE in self._stages
+        rt = self.realtime
+        if rt is not None:
+            s.cycles = rt.jitter.count
+            s.missed_deadlines = rt.missed_deadlines
+            j = rt.jitter.summary()
+            s.jitter_p50_ms, s.jitter_p99_ms = j["jitter_p50_ms"], j["jitter_p99_ms"]
+            s.jitter_max_ms, s.jitter_histogram = j["jitter_max_ms"], j["jitter_histogram"]
+            if rt.started_s is not None and rt.ended_s is not None:
+                s.duration_s = rt.ended_s - rt.started_s
+            if rt.trip is not None:
+                s.stop_reason, s.stop_detail = rt.trip.reason.value, rt.trip.detail
+                s.watchdog = rt.trip.to_json()
+            cs = self.controller.summary()
+            s.controller_step_p50_ms = cs["controller_step_p50_ms"]
+            s.controller_step_p99_ms = cs["controller_step_p99_ms"]
+            s.controller_step_max_ms = cs["controller_step_max_ms"]
+        if self.layer is not None:
+            s.safety_events = [
+                {"time_s": e.time_s, "kind": e.kind, "detail": e.detail} for e in self.layer.events
+            ]
+        if self._source is not None:
+            s.ft_bias_sensor = [float(x) for x in self._source.bias_sensor]
+        if vision is not None:
+            s.vision = {
+                "captures": vision.captures,
+                "delivered": vision.delivered,
+                "errors": vision.errors,
+            }
