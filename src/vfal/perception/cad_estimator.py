@@ -313,7 +313,12 @@ class CadPoseEstimator:
         roi &= d > 0
         if self._colours is not None:
             roi[v0:v1, u0:u1] &= _colour_ok(rgb[v0:v1, u0:u1], self._colours)
-        vs, us = np.nonzero(roi)
+        # Sample pixels about one voxel apart: the cloud is voxel-downsampled before the
+        # registration anyway, so denser pixels only cost nearest-neighbour queries; the stride
+        # stays below the area cells so every cell is still sampled.
+        stride = max(1, min(cell_px, int(cfg.voxel_m * K[0, 0] / z_med)))
+        vs, us = np.nonzero(roi[::stride, ::stride])
+        vs, us = vs * stride, us * stride
         zz = d[vs, us].astype(np.float64)
         pts = np.column_stack([(us - K[0, 2]) / K[0, 0] * zz, (vs - K[1, 2]) / K[1, 1] * zz, zz])
         if len(pts) == 0:
