@@ -4,6 +4,9 @@ Examples:
     vfal scenarios
     vfal sim probe --scenario fixed --json
     vfal run --method vfal --scenario 3d --seed 4 --json
+    vfal run --method vfal --scenario fixed --record runs/fixed.npz
+    vfal bench main --trials 20 --workers 2 --out runs/main
+    vfal view runs/fixed.npz
     vfal calibrate --scenario fixed --json
     vfal fake-controller --port 60015
 """
@@ -12,11 +15,15 @@ from __future__ import annotations
 
 import json
 import sys
-from typing import Annotated
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from vfal.scenario import ScenarioError, builtin_names, load_scenario
+
+if TYPE_CHECKING:
+    from vfal.experiments.recording import TrialRecorder
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 sim_app = typer.Typer(
@@ -100,6 +107,13 @@ def run_cmd(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the trial's results line as JSON.")
     ] = False,
+    record: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the trial's recording: FILE.npz (columnar); FILE.rrd also writes the "
+            "Rerun file beside the NPZ."
+        ),
+    ] = None,
 ) -> None:
     """Run one insertion trial of a method in the simulated cell.
 
@@ -119,17 +133,145 @@ def run_cmd(
 
     if estimator is not None and estimator not in ESTIMATORS:
         _fail(f"unknown estimator '{estimator}': allowed values {list(ESTIMATORS)}")
+    recorder = None
+    if record is not None:
+        from vfal.experiments.recording import TrialRecorder
+
+        recorder = TrialRecorder({"method": method, "scenario": scn.name, "seed": seed})
     try:
-        result = run_trial(scn, method, seed, lambda_reg=lambda_, estimator=estimator)
+        result = run_trial(
+            scn, method, seed, lambda_reg=lambda_, estimator=estimator, recorder=recorder
+        )
     except ValueError as err:  # e.g. a lambda for a method without a regulariser
         _fail(str(err))
         return
     line = result.to_json()
+    if recorder is not None and record is not None:
+        recorder.meta["result"] = line
+        _save_recording(recorder, record)
     if as_json:
         typer.echo(json.dumps(line))
         return
     for k, v in line.items():
         typer.echo(f"{k:<15} {v}")
+
+
+def _save_recording(recorder: TrialRecorder, record: Path) -> None:
+    from vfal.experiments.recording import load_recording, save_rrd
+
+    npz = recorder.save(record.with_suffix(".npz") if record.suffix == ".rrd" else record)
+    typer.echo(f"recording: {npz}", err=True)
+    if record.suffix == ".rrd":
+        try:
+            save_rrd(load_recording(npz), record)
+        except RuntimeError as err:
+            _fail(str(err))
+        typer.echo(f"recording: {record}", err=True)
+
+
+@app.command("bench")
+def bench_cmd(
+    tables: Annotated[
+        list[str] | None,
+        typer.Argument(help="Tables to run (default: all). See vfal.experiments.table_names."),
+    ] = None,
+    trials: Annotated[int, typer.Option(help="Seeds per cell, 0..N-1 (paired trials).")] = 10,
+    workers: Annotated[int, typer.Option(help="Local worker processes.")] = 1,
+    scenario: Annotated[
+        str | None, typer.Option(help="Run every cell on this scenario (name or YAML file).")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("runs/bench"),
+    backend: Annotated[str, typer.Option(help="'local' (process pool) or 'ray'.")] = "local",
+    estimator: Annotated[
+        str | None, typer.Option(help="Vision: 'fast' or 'cad' (default: each scenario's).")
+    ] = None,
+    method: Annotated[
+        list[str] | None, typer.Option(help="Only these methods of the tables (repeatable).")
+    ] = None,
+    record_seeds: Annotated[
+        int, typer.Option(help="Record the trials of seeds below this (DIR/recordings).", min=0)
+    ] = 1,
+    plots: Annotated[bool, typer.Option(help="Draw the report's figures.")] = True,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run tables of the paper as a resumable sweep: DIR/results.jsonl, DIR/report.md,
+    DIR/plots/. A restarted sweep skips the trials already in DIR/results.jsonl.
+
+    Example: vfal bench main --trials 20 --workers 2 --out runs/main
+    """
+    from vfal.experiments import BenchError, resolve_tables, run_sweep
+    from vfal.experiments.report import write_report
+
+    try:
+        defs = resolve_tables(tables or [], scenario, method or [])
+        summary = run_sweep(
+            defs,
+            trials,
+            out,
+            workers=workers,
+            backend=backend,
+            estimator=estimator,
+            record_seeds=record_seeds,
+            progress=progress,
+        )
+    except BenchError as err:
+        _fail(f"error: {err}")
+        return
+    report = write_report(out, defs, plots=plots)
+    typer.echo(json.dumps({**summary.as_dict(), "report": str(report)}))
+
+
+@app.command("view")
+def view_cmd(
+    file: Annotated[Path, typer.Argument(help="A recording: FILE.npz, or FILE.rrd (Rerun).")],
+    rrd: Annotated[
+        Path | None, typer.Option(help="Also export the NPZ recording to this Rerun file.")
+    ] = None,
+    spawn: Annotated[bool, typer.Option(help="Open the Rerun viewer on the recording.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Summarise a trial recording; with --rrd or --spawn, hand it to the Rerun viewer.
+
+    Example: vfal view runs/fixed.npz --rrd runs/fixed.rrd
+    """
+    import shutil
+    import subprocess
+
+    from vfal.experiments.recording import load_recording, save_rrd
+
+    if not file.is_file():
+        _fail(f"no such recording: {file}")
+    if file.suffix == ".rrd":
+        viewer = shutil.which("rerun")
+        if viewer is None:
+            _fail("viewing .rrd needs the Rerun viewer: pip install 'rerun-sdk>=0.20'")
+            return
+        subprocess.run([viewer, str(file)], check=False)
+        return
+    try:
+        rec = load_recording(file)
+    except (OSError, ValueError, KeyError) as err:
+        _fail(f"not a vfal recording: {file}: {err}")
+        return
+    summary = rec.summary()
+    if as_json:
+        typer.echo(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            typer.echo(f"{k:<22} {v}")
+    if rrd is not None or spawn:
+        target = rrd or file.with_suffix(".rrd")
+        try:
+            save_rrd(rec, target)
+        except RuntimeError as err:
+            _fail(str(err))
+        typer.echo(f"rerun file: {target}", err=True)
+        if spawn:
+            viewer = shutil.which("rerun")
+            if viewer is None:
+                _fail("the Rerun viewer is not on PATH")
+                return
+            subprocess.Popen([viewer, str(target)])
 
 
 def _register_subcommands() -> None:

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from vfal.control import VFALController, method_config
 from vfal.control.stages import Event, Stage
-from vfal.runtime.loop import ControlLoop
+from vfal.runtime.loop import ControlLoop, Cycle
 from vfal.runtime.vision import CadVision, TruthPlusNoiseVision, VisionSource
 from vfal.scenario import Scenario
 
@@ -66,6 +66,16 @@ class TrialResult:
 ESTIMATORS = ("fast", "cad")
 
 
+class TrialObserver(Protocol):
+    """What :func:`run_trial` calls while it runs (e.g. :class:`vfal.experiments.TrialRecorder`):
+    ``on_cycle`` after every control cycle, ``on_event`` for each controller event and once at
+    the end (name ``end``, detail the failure reason or ``success``)."""
+
+    def on_cycle(self, cell: SimCell, cycle: Cycle) -> None: ...
+
+    def on_event(self, time_s: float, name: str, detail: str = "") -> None: ...
+
+
 def make_vision(cell: SimCell, estimator: str) -> VisionSource:
     """The trial's vision source by name: ``fast`` (truth plus fitted noise and latency) or
     ``cad`` (the CAD estimator on rendered frames, with the simulator's camera pose)."""
@@ -96,10 +106,11 @@ def run_trial(
     *,
     lambda_reg: float | None = None,
     estimator: str | None = None,
+    recorder: TrialObserver | None = None,
 ) -> TrialResult:
     """Runs one trial. The seed fixes the base trajectory, the nut's draws and all noise, so
     every method sees the same world for the same seed (paired trials). ``estimator``
-    overrides the scenario's ``vision.estimator``."""
+    overrides the scenario's ``vision.estimator``; ``recorder`` observes every cycle."""
     from vfal.sim.cell import SimCell
 
     wall0 = time.perf_counter()
@@ -121,6 +132,10 @@ def run_trial(
             break
         c = loop.cycle()
         cmd, w = c.command, c.wrench
+        if recorder is not None:
+            recorder.on_cycle(cell, c)
+            for e in cmd.events:
+                recorder.on_event(c.time_s, e.value)
         stage, info = cmd.stage, cmd.info
         for e in cmd.events:
             events[e.value] = events.get(e.value, 0) + 1
@@ -158,6 +173,8 @@ def run_trial(
         wm = fm + tm
     if not approached and reason in (None, "incomplete", "timeout"):
         reason = "approach_" + (reason or "failed")
+    if recorder is not None:
+        recorder.on_event(cell.now_s(), "end", "success" if inserted else str(reason))
     return TrialResult(
         method=method,
         scenario=scenario.name,
