@@ -9,11 +9,13 @@ Examples:
     vfal view runs/fixed.npz
     vfal calibrate --scenario fixed --json
     vfal fake-controller --port 60015
+    vfal robot --cell examples/cell_fake.yaml --dry-run
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -272,6 +274,56 @@ def view_cmd(
                 _fail("the Rerun viewer is not on PATH")
                 return
             subprocess.Popen([viewer, str(target)])
+
+
+@app.command("robot")
+def robot_cmd(
+    cell: Annotated[Path, typer.Option(help="Cell file (YAML); see examples/cell_fake.yaml.")],
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run", help="Check the file and the connections, print the limits; no motion."
+        ),
+    ] = False,
+    seconds: Annotated[float, typer.Option(help="Longest task time on the real clock [s].")] = 60.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the session summary.")] = False,
+) -> None:
+    """Run one insertion task with the VFAL controller on a robot cell (docs/hardware.md).
+
+    Exit codes: 0 the session ran and stopped cleanly, 1 it stopped on a fault (watchdog,
+    controller alarm, force abort), 2 refused before any motion (bad file, unreachable
+    address, other protocol version, no force data).
+
+    Example (the fake controller on this machine):
+        vfal fake-controller --port 60015 --rmi-port 16001 --require-program --force &
+        vfal robot --cell examples/cell_fake.yaml --dry-run
+        vfal robot --cell examples/cell_fake.yaml --seconds 30 --json
+    """
+    from vfal.drivers.cell import CellFileError, load_cell
+    from vfal.runtime.robot_session import RobotSession, SessionRefused
+
+    if not (math.isfinite(seconds) and seconds > 0):
+        _fail(f"--seconds: {seconds} must be > 0")
+    try:
+        cell_cfg = load_cell(cell)
+    except CellFileError as err:
+        _fail(str(err))
+        return
+    session = RobotSession(cell_cfg, log=lambda m: typer.echo(m, err=True))
+    try:
+        summary = session.dry_run() if dry_run else session.run(seconds)
+    except SessionRefused as err:
+        _fail(f"refused before any motion: {err}")
+        return
+    line = summary.to_json()
+    if as_json:
+        typer.echo(json.dumps(line))
+    else:
+        for k, v in line.items():
+            if k != "jitter_histogram":
+                typer.echo(f"{k:<24} {v}")
+    if summary.faulted:
+        raise typer.Exit(code=1)
 
 
 def _register_subcommands() -> None:

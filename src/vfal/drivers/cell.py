@@ -206,6 +206,23 @@ class SyntheticTargetSection(BaseModel):
         return v
 
 
+class RuntimeSection(BaseModel):
+    """Watchdog thresholds of the real-time loop (vfal.runtime.realtime.WatchdogConfig).
+
+    Attributes:
+        max_late_s: A control cycle starting later than this after its deadline stops the
+            task [s] (3 cycles at 125 Hz).
+        max_state_age_s: The newest robot status older than this stops the task [s].
+        brake_timeout_s: Longest deceleration before the loop ends anyway [s].
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    max_late_s: float = Field(default=0.024, gt=0.0, le=0.5)
+    max_state_age_s: float = Field(default=0.048, gt=0.0, le=1.0)
+    brake_timeout_s: float = Field(default=2.0, gt=0.0, le=30.0)
+
+
 class CellConfig(BaseModel):
     """A whole cell. See the module docstring and docs/hardware.md."""
 
@@ -217,6 +234,7 @@ class CellConfig(BaseModel):
     tool: ToolSection = ToolSection()
     safety: SafetyConfig = SafetyConfig()
     vision: SyntheticTargetSection | None = None
+    runtime: RuntimeSection = RuntimeSection()
 
     @model_validator(mode="after")
     def _target_in_workspace(self) -> CellConfig:

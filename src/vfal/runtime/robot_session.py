@@ -159,7 +159,7 @@ class RobotSession:
     Args:
         cell: The validated cell file.
         controller: The task's controller (default: ``VFALController(method_config("vfal"))``).
-        watchdog: Watchdog thresholds (default: :class:`WatchdogConfig`).
+        watchdog: Watchdog thresholds (default: the cell file's ``runtime`` section).
         stop_at_task_end: End when the controller reaches DONE or FAILED (benchmarks that
             keep a controller busy pass False and rely on ``seconds``).
         log: Progress lines (stderr in the CLI).
@@ -178,7 +178,12 @@ class RobotSession:
         self.controller = TimedController(
             controller if controller is not None else VFALController(method_config("vfal"))
         )
-        self.watchdog = watchdog if watchdog is not None else WatchdogConfig()
+        rt = cell.runtime
+        self.watchdog = (
+            watchdog
+            if watchdog is not None
+            else WatchdogConfig(rt.max_late_s, rt.max_state_age_s, rt.brake_timeout_s)
+        )
         self.stop_at_task_end = stop_at_task_end
         self.log = log
         self.clock = MonotonicClock()
