@@ -257,11 +257,11 @@ class ControllerConfig(_Frozen):
     """Contact stage: the commanded pose moves from the previous command (advanced by its
     terminal velocity) toward ``measured pose + u`` with this time constant [s] (chosen; 0
     commands ``measured + u`` directly; docs/control.md "Command shaping")."""
-    contact_velocity_gain_per_s: float = Field(4.0, ge=0.0, le=125.0)
+    contact_velocity_gain_per_s: float = Field(12.0, ge=0.0, le=125.0)
     """Contact stage: the shaped lateral and rotational control u also enters the terminal
-    velocity as ``gain * u`` [1/s] (chosen: with the position controller's own ~5 /s response
-    to a pose lead this makes the force loop ~9 /s, well below the 20 rad/s of the
-    controller's filter; u/T, i.e. 125 /s, oscillated; docs/control.md "Command shaping")."""
+    velocity as ``gain * u`` [1/s] (chosen by sweep, docs/control.md "Command shaping": 4 /s
+    left the tool behind at the 3D base's direction changes, 16 /s oscillated, and u/T, i.e.
+    125 /s, made the fixed base unstable)."""
     learn_executed_offset: bool = True
     """The LML learning pair's control is the offset the tool really made relative to the
     hole's predicted motion (measured), not the commanded u (chosen: the position controller
