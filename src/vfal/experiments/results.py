@@ -67,7 +67,8 @@ class ResultsWriter:
     def __init__(self, out_dir: Path):
         self.path = out_dir / RESULTS_FILE
         rows = read_rows(self.path)
-        if self.path.exists() and self.path.read_text().count("\n") != len(rows):
+        text = self.path.read_text() if self.path.exists() else ""
+        if text.count("\n") != len(rows) or (text and not text.endswith("\n")):
             tmp = self.path.with_suffix(".jsonl.tmp")
             tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
             os.replace(tmp, self.path)
