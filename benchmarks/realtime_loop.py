@@ -10,8 +10,9 @@ the stale-sensor watchdog, which gives the time from the fault to the braking co
 Reported: cycle lateness (jitter) p50/p99/max, missed deadlines (cycles > half a period late),
 the controller's step time, packets, alarms (the fake's), and fault-to-stop times.
 
-On a shared machine the default watchdog (24 ms late, 50 ms stale) may end a run early;
-``--max-late-ms`` / ``--max-wrench-age-ms`` relax it to measure the whole run.
+On a shared machine the default watchdog (24 ms late, 50 ms stale F/T, 48 ms stale status)
+may end a run early; ``--max-late-ms``, ``--max-wrench-age-ms`` and ``--max-state-age-ms``
+relax it to measure the whole run.
 
 Examples:
     .venv/bin/python benchmarks/realtime_loop.py --seconds 10
@@ -52,7 +53,12 @@ class Repeating(VFALController):
 
 
 def run(
-    seconds: float, cpu_load: int, start_move: int, max_late_ms: float, max_age_ms: float
+    seconds: float,
+    cpu_load: int,
+    start_move: int,
+    max_late_ms: float,
+    max_age_ms: float,
+    max_state_ms: float,
 ) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "vfal.drivers.cli", "fake-controller", "--port", "0"]
     cmd += ["--rmi-port", "0", "--require-program", "--force", "--summary-json"]
@@ -65,7 +71,7 @@ def run(
         ports = [int(part.rsplit(":", 1)[1]) for part in banner.split(", ")]
         data = load_cell(EXAMPLE_CELL).model_dump(mode="json")
         data["controller"] |= {"port": ports[0], "rmi_port": ports[1], "start_move": start_move}
-        data["runtime"] = {"max_late_s": max_late_ms / 1e3}
+        data["runtime"] = {"max_late_s": max_late_ms / 1e3, "max_state_age_s": max_state_ms / 1e3}
         data["safety"]["force"]["max_wrench_age_s"] = max_age_ms / 1e3
         cell = cell_from_dict(data)
         controller = Repeating(method_config("vfal"))
@@ -84,6 +90,7 @@ def run(
         "start_move": start_move,
         "max_late_ms": max_late_ms,
         "max_wrench_age_ms": max_age_ms,
+        "max_state_age_ms": max_state_ms,
         "cycles": s["cycles"],
         "loop_s": s["duration_s"],
         "tasks_ended": controller.tasks,
@@ -114,12 +121,18 @@ def main() -> None:
     ap.add_argument("--start-move", type=int, default=3, help="commands buffered (1-9)")
     ap.add_argument("--max-late-ms", type=float, default=24.0, help="watchdog: late cycle [ms]")
     ap.add_argument("--max-wrench-age-ms", type=float, default=50.0, help="stale F/T [ms]")
+    ap.add_argument("--max-state-age-ms", type=float, default=48.0, help="stale status [ms]")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
     if args.seconds <= 0 or args.cpu_load < 0:
         ap.error("--seconds must be > 0 and --cpu-load >= 0")
     result = run(
-        args.seconds, args.cpu_load, args.start_move, args.max_late_ms, args.max_wrench_age_ms
+        args.seconds,
+        args.cpu_load,
+        args.start_move,
+        args.max_late_ms,
+        args.max_wrench_age_ms,
+        args.max_state_age_ms,
     )
     if args.json:
         print(json.dumps(result))
