@@ -148,7 +148,9 @@ class VFALController:
         self._decision_period_s = c.vision_period_s if m.decide_on_vision else dt
         scale = self._decision_period_s / dt
         self._insert_step_mm = ins.insert_speed_m_s * self._decision_period_s * _M_TO_MM
-        self._max_lat_mm = ins.max_step_lateral_m * scale * _M_TO_MM
+        # A bound on the lateral lead of the command over the measured pose, not a speed: it
+        # does not scale with the decision period (docs/control.md, "Command shaping").
+        self._max_lat_mm = ins.max_step_lateral_m * _M_TO_MM
         self._max_rot_deg = (
             ins.max_step_rotation_rad * scale * _RAD_TO_DEG if ins.control_rotation else 0.0
         )
@@ -258,6 +260,7 @@ class VFALController:
             self._enter(new_stage, now_s, T_tool)
 
         lam, u = math.nan, None
+        c_dt = self.config.control_period_s
         if new_stage in _HELD_STAGES:
             cmd = PoseTarget(self._last.position_m, self._last.rotation, _ZERO6)
         elif new_stage in (Stage.APPROACH, Stage.DESCEND):
@@ -266,7 +269,14 @@ class VFALController:
             if m.contact_policy is ContactPolicy.VISION:
                 cmd = self._vision_insert(now_s, T_tool)
             elif m.decide_on_vision and not new_vision and new_stage is Stage.INSERT:
-                cmd = PoseTarget(self._last.position_m, self._last.rotation, _ZERO6)
+                # Blocked on the estimator: the robot goes on executing the last command, its
+                # pose carried along by its terminal velocity (docs/control.md, methods).
+                last = self._last
+                cmd = PoseTarget(
+                    last.position_m + last.twist[:3] * c_dt,
+                    exp_so3(last.twist[3:] * c_dt) @ last.rotation,
+                    last.twist,
+                )
             else:
                 cmd, lam, u = self._force_insert(now_s, T_tool, F_tool, fresh_force, health)
         else:
