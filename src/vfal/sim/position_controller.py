@@ -11,8 +11,10 @@ stages:
    so a target that moves at v is followed with no lag when its velocity is given, and
    ``v * response_time_s`` behind when it is not: the lag of a stock PD position controller
    that the paper measured as 1-2 cm;
-2. the limits: an online jerk-limited trajectory generator (Ruckig) carries the reference
-   toward the filter's state within the arm's joint velocity, acceleration and jerk limits
+2. the limits: while the filter's state is within the limits the reference is that state;
+   when a limit binds, an online jerk-limited trajectory generator (Ruckig) carries the
+   reference toward the filter's moving state (position, velocity and acceleration) within the
+   arm's joint velocity, acceleration and jerk limits
    (crx10ia_l.yaml), with the joint velocity limits scaled so that the tool cannot pass the
    750 mm/s TCP cap in any direction.
 
@@ -32,6 +34,8 @@ from vfal.spatial import Pose, pose_error
 FloatArray = NDArray[np.float64]
 TCP_CAP_MARGIN = 0.95  # fraction of the TCP speed cap the reference keeps under
 SCALE_REFRESH_CYCLES = 10  # periods between refreshes of the TCP-cap velocity scale (80 ms)
+ON_FILTER_RAD = 1e-6  # the reference counts as on the filter's state within this [rad]
+ON_FILTER_RAD_S = 1e-5  # and this [rad/s]
 TRUST_STEP_RAD = 1e-3  # largest one-step IK update accepted without re-checking [rad]
 
 
@@ -88,6 +92,7 @@ class ReferenceFilter:
         self.qdd = np.zeros_like(self.q)
         self.q_f = self.q.copy()
         self.qd_f = np.zeros_like(self.q)
+        self.qdd_f = np.zeros_like(self.q)
         self.q_target = self.q.copy()
         self.qd_target = np.zeros_like(self.q)
 
@@ -126,6 +131,7 @@ class ReferenceFilter:
         qdd_f = w * w * (self.q_target - self.q_f) + 2.0 * w * (self.qd_target - self.qd_f)
         self.qd_f = self.qd_f + qdd_f * h
         self.q_f = self.q_f + self.qd_f * h
+        self.qdd_f = qdd_f
         # Stage 2, the limits. The TCP speed is at most sum_i |J_v,i| |qd_i|, so joint velocity
         # limits scaled to keep that sum under the cap keep the tool under it whatever the
         # direction (conservative: the full cap is reached only along a single joint's motion).
@@ -136,7 +142,24 @@ class ReferenceFilter:
             self._scale = min(1.0, TCP_CAP_MARGIN * self.tcp_cap / bound) if bound > 0 else 1.0
             self._cycles_since_scale = SCALE_REFRESH_CYCLES
         self._cycles_since_scale -= 1
-        self.q, self.qd, self.qdd = self._otg_step(h, self._scale)
+        v_lim = self.v_max * self._scale
+        # While the reference sits on the filter's state and that state is within the limits,
+        # the reference is the filter (the limit stage only acts when a limit binds). Re-planning
+        # every cycle toward a moving target as if it stood still turned small terminal-velocity
+        # changes into millimetre reversals.
+        on_filter = (
+            float(np.max(np.abs(self.q - self.q_f))) < ON_FILTER_RAD
+            and float(np.max(np.abs(self.qd - self.qd_f))) < ON_FILTER_RAD_S
+        )
+        feasible = (
+            bool(np.all(np.abs(self.qd_f) <= v_lim))
+            and bool(np.all(np.abs(self.qdd_f) <= self.a_max))
+            and bool(np.all(np.abs(self.qdd_f - self.qdd) <= self.j_max * h))
+        )
+        if on_filter and feasible:
+            self.q, self.qd, self.qdd = self.q_f.copy(), self.qd_f.copy(), self.qdd_f.copy()
+        else:
+            self.q, self.qd, self.qdd = self._otg_step(h, self._scale)
 
     def _otg_step(self, h: float, v_scale: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         inp = self._inp
@@ -146,7 +169,8 @@ class ReferenceFilter:
         inp.target_position = self.q_f.tolist()
         v_lim = self.v_max * v_scale
         inp.target_velocity = np.clip(self.qd_f, -v_lim, v_lim).tolist()
-        inp.target_acceleration = [0.0] * self.n
+        # The filter's acceleration as the target's: the target is moving, not standing still.
+        inp.target_acceleration = np.clip(self.qdd_f, -self.a_max, self.a_max).tolist()
         inp.max_velocity = v_lim.tolist()
         try:
             result = self._otg.update(inp, self._out)
