@@ -116,6 +116,11 @@ def run_trial(
     wall0 = time.perf_counter()
     cell = SimCell(scenario, seed)
     cfg = method_config(method, lambda_reg=lambda_reg)
+    # The user knows the fastener: the fin-peak monitor expects the nut's fin count (the
+    # paper's recovery checks for "the expected peak"), as a cell operator would configure it.
+    cfg = cfg.model_copy(
+        update={"fin_peaks": cfg.fin_peaks.model_copy(update={"expected_peaks": scenario.nut.fins})}
+    )
     controller = VFALController(cfg)
     vision = make_vision(cell, estimator or scenario.vision.estimator)
     loop = ControlLoop(cell.robot, cell.ft, vision, cell, controller, cell.robot.control_period_s)
