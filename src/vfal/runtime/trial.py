@@ -25,12 +25,18 @@ from vfal.control import VFALController, method_config
 from vfal.control.stages import Event, Stage
 from vfal.runtime.loop import ControlLoop, Cycle
 from vfal.runtime.vision import CadVision, TruthPlusNoiseVision, VisionSource
+from vfal.safety import SafetyConfig, SafetyLayer, SafetyState
 from vfal.scenario import Scenario
 
 if TYPE_CHECKING:
     from vfal.sim.cell import SimCell
 
 CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
+# The safety layer of simulated trials: the robot's rules (workspace, force, torque, NaN, stale
+# sensor), with commands passed through unshaped, since the simulated industrial controller
+# behind it enforces the arm's own velocity, acceleration, jerk and TCP speed limits (a second
+# tracker in series would lag every command and drop the terminal velocity).
+SIM_SAFETY = SafetyConfig(shape_motion=False, tcp_speed_m_s=0.75)
 WRENCH_MASK = np.array([1.0, 1.0, 0.0, 1.0, 1.0, 1.0])
 
 
@@ -123,7 +129,13 @@ def run_trial(
     )
     controller = VFALController(cfg)
     vision = make_vision(cell, estimator or scenario.vision.estimator)
-    loop = ControlLoop(cell.robot, cell.ft, vision, cell, controller, cell.robot.control_period_s)
+    # The safety layer stands between the controller and the simulated arm, as on the robot:
+    # the controller only ever sees the layer and the layer's wrench source.
+    safety = SafetyLayer(cell.robot, SIM_SAFETY, wrench_source=cell.ft, clock=cell)
+    assert safety.wrench_source is not None
+    loop = ControlLoop(
+        safety, safety.wrench_source, vision, cell, controller, cell.robot.control_period_s
+    )
     t_end = scenario.trial.max_duration_s
     sq = []
     events: dict[str, int] = {}
@@ -158,6 +170,9 @@ def run_trial(
             break
         if cell.unstable:
             reason = "sim_unstable"
+            break
+        if safety.state is SafetyState.STOPPED:
+            reason = "safety_stopped"
             break
         if cell.ejected:
             reason = "ejected"

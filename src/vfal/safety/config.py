@@ -86,6 +86,12 @@ class SafetyConfig(BaseModel):
         joint_speed_fraction: Fraction of each joint's rated speed (crx10ia_l.yaml) the
             commanded motion may need (checked when the layer is given a chain) (0, 1].
         force: Contact limits.
+        shape_motion: True: the layer's own jerk-limited tracker shapes every command (for
+            backends that stream set-points as given). False: commands pass through unchanged
+            (workspace-clamped, terminal speed capped at the TCP speed limit) for backends that
+            enforce the arm's motion limits themselves, such as the simulator's industrial
+            controller; the tracker then only shapes holds, brakes and retreats. The NaN,
+            force, torque and stale-sensor rules apply either way.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -99,3 +105,4 @@ class SafetyConfig(BaseModel):
     angular_jerk_rad_s3: Annotated[float, in_range(0.0, 5000.0, "rad/s^3")] = 250.0
     joint_speed_fraction: Annotated[float, in_range(0.0, 1.0, "")] = 0.5
     force: ForceLimits = ForceLimits()
+    shape_motion: bool = True

@@ -280,6 +280,9 @@ class SafetyLayer:
         p_target = np.clip(T_target.position_m, self._box_lo, self._box_hi)
         if not np.array_equal(p_target, T_target.position_m):
             self.workspace_clamps += 1
+        if not self.config.shape_motion:
+            self._pass_through(p_target, p_target != T_target.position_m, T_target.rotation, twist)
+            return
         v_ff = twist[:3]
         if np.any(p_target != T_target.position_m):
             v_ff = np.where(p_target == T_target.position_m, v_ff, 0.0)
@@ -291,6 +294,30 @@ class SafetyLayer:
         scale = self._joint_speed_scale(np.concatenate([v_des, w_des]))
         self._pos = velocity_step(self._pos, v_des * scale, self._lin, self._dt, tau_v)
         self._rotate(velocity_step(rot0, w_des * scale, self._ang, self._dt, tau_v))
+
+    def _pass_through(
+        self,
+        p_target: FloatArray,
+        clamped: NDArray[np.bool_],
+        R_target: FloatArray,
+        twist: FloatArray,
+    ) -> None:
+        """The command as given (clamped into the box, terminal speed capped; no velocity out of
+        the box along a clamped axis), recorded as the set-point state so that a later hold or
+        retreat brakes from it smoothly."""
+        assert self._pos is not None
+        v = np.where(clamped, 0.0, np.asarray(twist[:3], dtype=np.float64))
+        speed = float(np.linalg.norm(v))
+        if speed > self.config.tcp_speed_m_s:
+            v *= self.config.tcp_speed_m_s / speed
+        w = np.array(twist[3:], dtype=np.float64)
+        w_norm = float(np.linalg.norm(w))
+        if w_norm > self.config.angular_speed_rad_s:
+            w *= self.config.angular_speed_rad_s / w_norm
+        a = (v - self._pos.velocity) / self._dt
+        self._pos = TrackerState(p_target.copy(), v, a)
+        self._rot = TrackerState(np.zeros(3), w, np.zeros(3))
+        self._R_sp = np.array(R_target, dtype=np.float64)
 
     def _step_brake(self) -> None:
         assert self._pos is not None and self._rot is not None
