@@ -60,7 +60,9 @@ class TrialRecorder:
 
         def tee() -> list[Wrench]:
             samples = read()
-            self._n_raw = len(samples)
+            # Counted since the last recorded cycle: the safety layer reads the sensor more
+            # than once per cycle, and a later empty read must not hide the cycle's samples.
+            self._n_raw += len(samples)
             if samples:
                 self._last_raw = samples[-1].wrench_tool.copy()
             return samples
