@@ -88,14 +88,12 @@ def test_fin_force_is_felt_by_the_sensor() -> None:
     from vfal.spatial import Pose
 
     depth = float(cell.geometry.fin_offsets_m[0]) - 0.3e-3
-    T = H @ Pose(np.array([0.0, 0.0, depth]), np.eye(3))
     # Creep down to it, then hold.
     z0 = -0.03
     for k in range(600):
         z = min(depth, z0 + 0.01 * (k + 1) * 0.008)
         cell.robot.command(H @ Pose(np.array([0.0, 0.0, z]), np.eye(3)), np.zeros(6))
         cell.sleep_until(cell.now_s() + 0.008)
-    del T
     cell.ft.read()
     hold(cell, 0.3)
     fz = np.mean([s.wrench_tool[2] for s in cell.ft.read()])

@@ -21,17 +21,14 @@ SETTINGS = ProbeSettings()
 
 def scripted_run(cell: SimCell, seconds: float) -> tuple[np.ndarray, np.ndarray]:
     """Descends toward the hole for ``seconds``; returns tool positions and raw wrenches."""
-    H0 = cell.hole_pose()
     poses, wrenches = [], []
-    for k in range(round(seconds / 0.008)):
+    for _ in range(round(seconds / 0.008)):
         t = cell.now_s()
         z = -0.03 + 0.01 * (t + 0.008)
         cell.robot.command(cell.hole_pose() @ Pose(np.array([0.0, 0.0, z]), np.eye(3)), np.zeros(6))
         cell.sleep_until(t + 0.008)
         poses.append(cell.robot.tool_state().T_base_tool.position_m)
         wrenches += [w.wrench_tool for w in cell.ft.read()]
-        del k
-    del H0
     return np.array(poses), np.array(wrenches)
 
 

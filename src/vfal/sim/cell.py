@@ -292,7 +292,7 @@ class SimCell:
         self.max_penetration_m = 0.0
         self._fin = FinForce(0.0, 0.0, 0.0, 0.0, False)
         self._fins_idle = False
-        self.ft._reset(rng)
+        self.ft._reset()
         self._payload_terms()
         self._settle()
 
@@ -600,7 +600,7 @@ class SimWrenchSensor:
     def sample_rate_hz(self) -> float:
         return self.cfg.rate_hz
 
-    def _reset(self, rng: np.random.Generator) -> None:
+    def _reset(self) -> None:
         c = self.cfg
         self._rng = self._cell.rng_sensor
         self._bias = np.concatenate(

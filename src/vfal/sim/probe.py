@@ -112,7 +112,7 @@ def straight_push(
     reached = False
     wall0 = time.perf_counter()
     n_max = round(settings.max_push_s / period)
-    for k in range(n_max):
+    for _ in range(n_max):
         t = cell.now_s()
         z = -h0 + v * (t + period)
         cell.robot.command(T_hole @ Pose(off + np.array([0.0, 0.0, z]), np.eye(3)), twist)
@@ -126,7 +126,6 @@ def straight_push(
                 break
         if cell.ejected:
             break
-        del k
     wall = time.perf_counter() - wall0
     truth = cell.truth()
     return PushResult(

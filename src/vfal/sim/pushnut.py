@@ -104,7 +104,6 @@ class PushnutState:
     """The fins' memory: which passed the panel (and so hold the nut)."""
 
     through: NDArray[np.bool_]
-    engaged_ever: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
     jam_depth_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     """Depth at which each fin jammed; NaN while it is not jammed."""
 
@@ -122,14 +121,12 @@ class Pushnut:
         n = params.n_fins
         self.state = PushnutState(
             through=np.zeros(n, bool),
-            engaged_ever=np.zeros(n, bool),
             jam_depth_m=np.full(n, np.nan),
         )
         self.disengagements = 0
 
     def reset(self) -> None:
         self.state.through[:] = False
-        self.state.engaged_ever[:] = False
         self.state.jam_depth_m[:] = np.nan
         self.disengagements = 0
 
@@ -206,7 +203,6 @@ class Pushnut:
                 delta = R_c + slope * (depth_m - (z - L_c)) - R_h
                 if delta <= 0.0:
                     continue
-                st.engaged_ever[j] = True
                 k_pk = float(p.peak_force_n[j]) / dmax**2
                 margin = float(p.fold_margin_m[j])
                 if e > margin and delta + e >= dmax + margin:
@@ -226,7 +222,6 @@ class Pushnut:
                 lateral += float(p.peak_force_n[j]) / dmax * (delta / dmax)
             else:
                 # Phase 2: widest point in the bore, drag against the sliding direction.
-                st.engaged_ever[j] = True
                 f_fric = float(p.friction_force_n[j])
                 force -= f_fric * v_ratio
                 if sliding_slow:
