@@ -35,7 +35,7 @@ from vfal.sim.base_motion import BaseDrive
 from vfal.sim.mjcf import MM, OCCLUDER_PARKED_M, build_mjcf
 from vfal.sim.position_controller import ReferenceFilter
 from vfal.sim.pushnut import FinForce, Pushnut, draw_nut_params
-from vfal.spatial import Pose, Wrench, cross3
+from vfal.spatial import Pose, Wrench
 
 if TYPE_CHECKING:
     from vfal.sim.camera import SimCamera
@@ -45,6 +45,7 @@ GRAVITY_M_S2 = 9.81
 # Seed for the home IK: elbow up, wrist down over the base (found by a seed sweep; any
 # converged solution of this branch works).
 HOME_SEED_RAD = np.array([0.0, 0.3, -0.5, 0.0, -1.2, 0.0])
+NOISE_BLOCK = 1000  # sensor noise samples drawn per NumPy call
 
 
 def tag_texture_png(tag_id: int = 0, pixels: int = 200) -> bytes:
@@ -202,6 +203,8 @@ class SimCell:
         b_occ = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "occluder"))
         self._occluder_mocap = int(m.body_mocapid[b_occ]) if b_occ >= 0 else -1
         self._set_servo_gains(m)
+        self._nut_offset_m = float(self.geometry.nut_offset_m)
+        self._has_occlusions = bool(self.scenario.occlusions)
         self._payload_mass_kg = float(m.body_subtreemass[self.b_mount])
         self._act_servo = self._act_index(self.a_servo_p)
         # Servo actuators are declared first and in joint order: slices index them cheaply.
@@ -292,6 +295,7 @@ class SimCell:
         self.max_penetration_m = 0.0
         self._fin = FinForce(0.0, 0.0, 0.0, 0.0, False)
         self._fins_idle = False
+        self._vel6 = np.zeros(6)
         self.ft._reset()
         self._payload_terms()
         self._settle()
@@ -339,7 +343,7 @@ class SimCell:
     def _move_occluder(self) -> None:
         """During an occlusion event the occluder sits a third of the way from the camera to
         the base, on the line of sight; otherwise it is parked out of view."""
-        if self._occluder_mocap < 0:
+        if self._occluder_mocap < 0 or not self._has_occlusions:
             return
         d = self.data
         if self.occluded():
@@ -369,14 +373,17 @@ class SimCell:
         d.ctrl[self._servo_v] = v_cmd
         # Fin model, linearised about the present state.
         self._update_fins()
+        if not self._fins_idle:
+            self._fin_axes_in_site()
         self._payload_terms()
+        clock = time.perf_counter
         for _ in range(self.n_samples):
-            t0 = time.perf_counter()
+            t0 = clock()
             mujoco.mj_step(m, d, nstep=self.n_substeps)
-            self.physics_wall_s += time.perf_counter() - t0
+            self.physics_wall_s += clock() - t0
             self._steps += self.n_substeps
             if d.ncon:
-                pen = -float(np.min(d.contact.dist[: d.ncon]))
+                pen = -float(d.contact.dist[: d.ncon].min())
                 if pen > self.max_penetration_m:
                     self.max_penetration_m = pen
             self.ft._sample()
@@ -397,8 +404,9 @@ class SimCell:
 
     def _tip_depth_m(self) -> float:
         d = self.data
-        R_h = d.site_xmat[self.s_hole].reshape(3, 3)
-        return float(R_h[:, 2] @ (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole]))
+        r = d.site_xmat[self.s_hole].tolist()  # R_h row-major: its z axis is r[2], r[5], r[8]
+        x, y, z = (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole]).tolist()
+        return r[2] * x + r[5] * y + r[8] * z
 
     def _update_fins(self) -> None:
         if not self.pushnut.state.through.any() and self._tip_depth_m() < self._fin_reach_m:
@@ -410,35 +418,48 @@ class SimCell:
                 self._fins_idle = True
             return
         self._fins_idle = False
-        p, v, axis = self._hole_frame_state()
-        depth = float(p[2])
+        # The nut tip's position, depth rate and axis in the hole frame, in Python floats
+        # (the same quantities as _hole_frame_state, without a dozen NumPy calls per period).
+        d = self.data
+        r = d.site_xmat[self.s_hole].tolist()  # R_h row-major
+        x, y, z = (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole]).tolist()
+        p0 = r[0] * x + r[3] * y + r[6] * z
+        p1 = r[1] * x + r[4] * y + r[7] * z
+        depth = r[2] * x + r[5] * y + r[8] * z
+        vel = self._vel6
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.s_tip, vel, 0)
+        vx, vy, vz = (vel[3:] - self.base_velocity()).tolist()
+        v_depth = r[2] * vx + r[5] * vy + r[8] * vz
+        t = d.site_xmat[self.s_tip].tolist()  # the nut axis is the tip frame's z column
+        a0 = r[0] * t[2] + r[3] * t[5] + r[6] * t[8]
+        a1 = r[1] * t[2] + r[4] * t[5] + r[7] * t[8]
+        a2 = r[2] * t[2] + r[5] * t[5] + r[8] * t[8]
         # Axis crossing of the panel's top plane: the offset the fins see.
-        if axis[2] > 0.2:
-            cross = p - axis * (depth / axis[2])
+        if a2 > 0.2:
+            c0, c1 = p0 - a0 * (depth / a2), p1 - a1 * (depth / a2)
         else:
-            cross = p
-        offset = float(np.hypot(cross[0], cross[1]))
-        fin = self.pushnut.evaluate(depth, float(v[2]), offset, self.lateral_spring_force_n())
+            c0, c1 = p0, p1
+        offset = math.hypot(c0, c1)
+        fin = self.pushnut.evaluate(depth, v_depth, offset, self.lateral_spring_force_n())
         self._fin = fin
         self.jammed = fin.jammed
-        m = self.model
-        az, ax, ay = self.a_fin
-        # force = b0 + b1 * length + b2 * velocity, exact at the present state.
-        m.actuator_biasprm[az, 0] = (
-            fin.force_n - fin.stiffness_n_m * depth - fin.damping_n_s_m * float(v[2])
-        )
-        m.actuator_biasprm[az, 1] = fin.stiffness_n_m
-        m.actuator_biasprm[az, 2] = fin.damping_n_s_m
         k_lat = fin.lateral_stiffness_n_m
-        # Centring acts about the axis crossing; express it about the tip's offset.
-        for a, c, pc in ((ax, cross[0], p[0]), (ay, cross[1], p[1])):
-            m.actuator_biasprm[a, 0] = -k_lat * (c - pc)
-            m.actuator_biasprm[a, 1] = -k_lat
-            m.actuator_biasprm[a, 2] = 0.0
+        # Rows fin_z, fin_x, fin_y of force = b0 + b1 * length + b2 * velocity, exact at the
+        # present state. Centring acts about the axis crossing; expressed about the tip's
+        # offset. One write for the three actuators.
+        self.model.actuator_biasprm[self.a_fin, :3] = [
+            [
+                fin.force_n - fin.stiffness_n_m * depth - fin.damping_n_s_m * v_depth,
+                fin.stiffness_n_m,
+                fin.damping_n_s_m,
+            ],
+            [-k_lat * (c0 - p0), -k_lat, 0.0],
+            [-k_lat * (c1 - p1), -k_lat, 0.0],
+        ]
 
     def lateral_spring_force_n(self) -> float:
         """Lateral force of the compliant gripper on the nut [N]."""
-        x, y = self.data.qpos[self._grip_xy]
+        x, y = self.data.qpos[self._grip_xy].tolist()
         return self.scenario.gripper.lateral_stiffness_n_m * math.hypot(x, y)
 
     def _check_ejection(self) -> None:
@@ -483,15 +504,28 @@ class SimCell:
         milliradian, which moves this by a few millinewtons, far below the sensor's noise.
         """
         d = self.data
-        R_ft = d.site_xmat[self.s_ft].reshape(3, 3)
+        r = d.site_xmat[self.s_ft].tolist()  # R_ft row-major; Python floats for 3-vectors
         # Gravity (0, 0, -g) seen in the site frame is -g times R_ft's third row.
-        weight_site = (-self._payload_mass_kg * GRAVITY_M_S2) * R_ft[2]
-        com_site = (d.subtree_com[self.b_mount] - d.site_xpos[self.s_ft]) @ R_ft
-        self._payload = np.concatenate([weight_site, cross3(com_site, weight_site)])
-        # Fin actuator axes (hole z, x, y) in the site frame, for the fin-force correction.
+        mg = -self._payload_mass_kg * GRAVITY_M_S2
+        wx, wy, wz = mg * r[6], mg * r[7], mg * r[8]
+        c0, c1, c2 = (d.subtree_com[self.b_mount] - d.site_xpos[self.s_ft]).tolist()
+        cx = c0 * r[0] + c1 * r[3] + c2 * r[6]  # com in the site frame: R_ft^T c
+        cy = c0 * r[1] + c1 * r[4] + c2 * r[7]
+        cz = c0 * r[2] + c1 * r[5] + c2 * r[8]
+        # Stored negated: true_wrench_tool subtracts it from every sample.
+        self._neg_payload = np.array(
+            [-wx, -wy, -wz, -(cy * wz - cz * wy), -(cz * wx - cx * wz), -(cx * wy - cy * wx)]
+        )
+        return -self._neg_payload
+
+    def _fin_axes_in_site(self) -> None:
+        """Fin actuator axes (hole z, x, y) in the sensor site frame, for the fin-force
+        correction of the sensor; refreshed once per period while the fins act."""
+        d = self.data
+        R_ft = d.site_xmat[self.s_ft].reshape(3, 3)
         R_h = d.site_xmat[self.s_hole].reshape(3, 3)
         self._R_site_fin = R_ft.T @ R_h[:, [2, 0, 1]]
-        return self._payload
+        self._R_site_fin_rows = self._R_site_fin.ravel().tolist()
 
     def true_wrench_tool(self) -> FloatArray:
         """The wrench of the environment on the tool at this instant, in the project's
@@ -505,22 +539,30 @@ class SimCell:
         Inertial forces of the payload stay in, as on a real sensor.
         """
         d = self.data
-        w = -d.sensordata[0:6] - self._payload
+        w = self._neg_payload - d.sensordata[0:6]
         # The fin model's force acts between nut and base through actuator transmissions,
         # which MuJoCo applies as joint torques: motion is exactly that of an external force
         # at the nut tip, but MuJoCo's sensor (from the tree's body forces) does not see it.
         # Add it as the external force it is (checked in tests/sim/test_ft_sensor.py).
         if not self._fins_idle:
-            f_fin = self._R_site_fin @ d.actuator_force[self.a_fin]
-            R_ft = d.site_xmat[self.s_ft].reshape(3, 3)
-            r_tip = R_ft.T @ (d.site_xpos[self.s_tip] - d.site_xpos[self.s_ft])
-            w[:3] += f_fin
-            w[3:] += cross3(r_tip, f_fin)
+            # In Python floats: nine NumPy calls on 3-vectors would cost more than the sums.
+            a0, a1, a2 = d.actuator_force[self.a_fin].tolist()
+            m = self._R_site_fin_rows
+            fx = m[0] * a0 + m[1] * a1 + m[2] * a2
+            fy = m[3] * a0 + m[4] * a1 + m[5] * a2
+            fz = m[6] * a0 + m[7] * a1 + m[8] * a2
+            r = d.site_xmat[self.s_ft].tolist()
+            dx, dy, dz = (d.site_xpos[self.s_tip] - d.site_xpos[self.s_ft]).tolist()
+            rx = r[0] * dx + r[3] * dy + r[6] * dz  # r_tip = R_ft^T (p_tip - p_ft)
+            ry = r[1] * dx + r[4] * dy + r[7] * dz
+            rz = r[2] * dx + r[5] * dy + r[8] * dz
+            w += np.array([fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx])
         # The tool frame is the site frame moved L = nut_offset_m along +z; the torque about
         # the tool centre point is tau + r x F with r = (0, 0, -L) from the TCP to the site.
-        L = self.geometry.nut_offset_m
-        w[3] += L * w[1]
-        w[4] -= L * w[0]
+        L = self._nut_offset_m
+        f0, f1 = w[:2].tolist()
+        w[3] += L * f1
+        w[4] -= L * f0
         return w
 
     def camera(self) -> SimCamera:
@@ -550,13 +592,15 @@ class SimRobot:
         self.last_target = T
 
     def command(self, T_base_tool_target: Pose, twist_base_tool_terminal: FloatArray) -> None:
-        tw = np.asarray(twist_base_tool_terminal, dtype=np.float64).reshape(-1)
+        tw = twist_base_tool_terminal
+        if not (type(tw) is np.ndarray and tw.dtype == np.float64 and tw.shape == (6,)):
+            tw = np.asarray(twist_base_tool_terminal, dtype=np.float64).reshape(-1)
         if tw.shape != (6,):
             raise ValueError(
                 "twist_base_tool_terminal: expected shape (6,), "
                 f"got {np.shape(twist_base_tool_terminal)}"
             )
-        if not T_base_tool_target.is_finite() or not np.all(np.isfinite(tw)):
+        if not T_base_tool_target.is_finite() or not np.isfinite(tw).all():
             raise ValueError("command: non-finite target pose or twist refused")
         self._pending = (T_base_tool_target, tw)
 
@@ -617,15 +661,20 @@ class SimWrenchSensor:
     def _refill_noise(self) -> None:
         """Draws the next 1000 samples' noise at once (one NumPy call, not one per sample)."""
         std = np.array([self.cfg.force_noise_n] * 3 + [self.cfg.torque_noise_nm] * 3)
-        self._noise = self._rng.standard_normal((1000, 6)) * std
+        self._noise = self._rng.standard_normal((NOISE_BLOCK, 6)) * std
         self._noise_i = 0
 
     def _sample(self) -> None:
-        t = self._cell.time_s
-        if self._noise_i >= len(self._noise):
+        cell = self._cell
+        t = cell._steps * cell.dt_s  # = time_s, without the property call
+        i = self._noise_i
+        if i >= NOISE_BLOCK:
             self._refill_noise()
-        raw = self._cell.true_wrench_tool() + self._bias + self._noise[self._noise_i]
-        self._noise_i += 1
+            i = 0
+        raw = cell.true_wrench_tool()
+        raw += self._bias
+        raw += self._noise[i]
+        self._noise_i = i + 1
         self._raw.append(raw)
         self._pending.append((t + self.cfg.delay_s, Wrench(t, raw - self._zero)))
 

@@ -67,7 +67,9 @@ class ReferenceFilter:
         self.chain = chain
         self.omega = 2.0 / response_time_s
         self.v_max = np.asarray(velocity_limit_rad_s, float)
+        self._neg_v_max = -self.v_max
         self.a_max = np.asarray(acceleration_limit_rad_s2, float)
+        self._neg_a_max = -self.a_max
         self.j_max = np.asarray(jerk_limit_rad_s3, float)
         self.tcp_cap = float(tcp_speed_cap_m_s)
         self.n = int(self.v_max.shape[0])
@@ -106,21 +108,22 @@ class ReferenceFilter:
         T_now, J = self.chain.fk_jacobian(self.q_target)
         A_inv = np.linalg.inv(J @ J.T + self._reg_ik)
         dq = J.T @ (A_inv @ pose_error(T_world_tool, T_now))
-        if float(np.max(np.abs(dq))) < TRUST_STEP_RAD:
+        # (ndarray methods rather than np.max/np.all: this runs every cycle, and the wrappers'
+        # overhead is most of the cost on 6-vectors.) A NaN step fails the comparison.
+        if np.abs(dq).max() < TRUST_STEP_RAD:
+            # Finite, since the step was: no check needed on this path.
             q_new = np.minimum(np.maximum(self.q_target + dq, self._lo), self._hi)
         else:
             res = solve_ik(self.chain, T_world_tool, self.q_target, max_iterations=8)
-            if not res.converged or not np.all(np.isfinite(res.q)):
+            if not res.converged or not np.isfinite(res.q).all():
                 return False
             q_new, J = res.q, res.jacobian
             A_inv = np.linalg.inv(J @ J.T + self._reg_ik)
-        if not np.all(np.isfinite(q_new)):
-            return False
         # The same damped pseudo-inverse maps the terminal twist to joint rates (the 1 mm
         # damping changes them by (1 mm / sigma)^2 ~ 1e-5 relative away from singularities).
         qd = J.T @ (A_inv @ np.asarray(twist_world, float))
         self.q_target = q_new
-        self.qd_target = np.clip(qd, -self.v_max, self.v_max)
+        self.qd_target = np.minimum(np.maximum(qd, self._neg_v_max), self.v_max)
         return True
 
     def advance(self, dt_s: float) -> None:
@@ -148,15 +151,15 @@ class ReferenceFilter:
         # every cycle toward a moving target as if it stood still turned small terminal-velocity
         # changes into millimetre reversals.
         on_filter = (
-            float(np.max(np.abs(self.q - self.q_f))) < ON_FILTER_RAD
-            and float(np.max(np.abs(self.qd - self.qd_f))) < ON_FILTER_RAD_S
+            np.abs(self.q - self.q_f).max() < ON_FILTER_RAD
+            and np.abs(self.qd - self.qd_f).max() < ON_FILTER_RAD_S
         )
-        feasible = (
-            bool(np.all(np.abs(self.qd_f) <= v_lim))
-            and bool(np.all(np.abs(self.qdd_f) <= self.a_max))
-            and bool(np.all(np.abs(self.qdd_f - self.qdd) <= self.j_max * h))
-        )
-        if on_filter and feasible:
+        if (
+            on_filter
+            and (np.abs(self.qd_f) <= v_lim).all()
+            and (np.abs(self.qdd_f) <= self.a_max).all()
+            and (np.abs(self.qdd_f - self.qdd) <= self.j_max * h).all()
+        ):
             self.q, self.qd, self.qdd = self.q_f.copy(), self.qd_f.copy(), self.qdd_f.copy()
         else:
             self.q, self.qd, self.qdd = self._otg_step(h, self._scale)
@@ -168,9 +171,11 @@ class ReferenceFilter:
         inp.current_acceleration = self.qdd.tolist()
         inp.target_position = self.q_f.tolist()
         v_lim = self.v_max * v_scale
-        inp.target_velocity = np.clip(self.qd_f, -v_lim, v_lim).tolist()
+        inp.target_velocity = np.minimum(np.maximum(self.qd_f, -v_lim), v_lim).tolist()
         # The filter's acceleration as the target's: the target is moving, not standing still.
-        inp.target_acceleration = np.clip(self.qdd_f, -self.a_max, self.a_max).tolist()
+        inp.target_acceleration = np.minimum(
+            np.maximum(self.qdd_f, self._neg_a_max), self.a_max
+        ).tolist()
         inp.max_velocity = v_lim.tolist()
         try:
             result = self._otg.update(inp, self._out)

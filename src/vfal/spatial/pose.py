@@ -37,6 +37,16 @@ class Pose:
     rotation: FloatArray
 
     def __post_init__(self) -> None:
+        p, r = self.position_m, self.rotation
+        if (
+            type(p) is np.ndarray
+            and type(r) is np.ndarray
+            and p.dtype == np.float64
+            and r.dtype == np.float64
+            and p.shape == (3,)
+            and r.shape == (3, 3)
+        ):
+            return  # already in shape: the per-cycle paths
         p = _as_vec(self.position_m, 3, "position_m")
         r = np.asarray(self.rotation, dtype=np.float64)
         if r.shape != (3, 3):
@@ -97,7 +107,7 @@ class Pose:
         return out
 
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.position_m)) and np.all(np.isfinite(self.rotation)))
+        return bool(np.isfinite(self.position_m).all() and np.isfinite(self.rotation).all())
 
 
 def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -115,15 +125,20 @@ def rotation_log(R: FloatArray) -> FloatArray:
     robust conversion near pi, where the skew part vanishes. Written out because scipy's
     ``Rotation.from_matrix`` costs ~100 us per call, too slow for IK inside the control loop.
     """
-    cos_t = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    # One conversion to Python floats: indexing a NumPy matrix nine times costs more than the
+    # arithmetic (the same IEEE operations either way, so the result is unchanged).
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = np.asarray(R, dtype=np.float64).ravel().tolist()
+    cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
     cos_t = min(1.0, max(-1.0, cos_t))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    w0, w1, w2 = r21 - r12, r02 - r20, r10 - r01
     if cos_t > 0.99999:
         # theta < 4.5e-3 rad: theta / sin(theta) = 1 + theta^2 / 6 to 1e-11.
-        return 0.5 * (1.0 + (1.0 - cos_t) / 3.0) * w
+        k = 0.5 * (1.0 + (1.0 - cos_t) / 3.0)
+        return np.array([k * w0, k * w1, k * w2])
     if cos_t > -0.999:
         theta = math.acos(cos_t)
-        return (0.5 * theta / math.sin(theta)) * w
+        k = 0.5 * theta / math.sin(theta)
+        return np.array([k * w0, k * w1, k * w2])
     out: FloatArray = Rotation.from_matrix(R).as_rotvec()
     return out
 
@@ -134,9 +149,10 @@ def pose_error(T_a_target: Pose, T_a_current: Pose) -> FloatArray:
     The rotational part is the rotation vector of R_target R_current^T (a spatial, world-frame
     error), so that ``current`` rotated by it about its own origin becomes ``target``.
     """
-    dp = T_a_target.position_m - T_a_current.position_m
-    dR = T_a_target.rotation @ T_a_current.rotation.T
-    return np.concatenate([dp, rotation_log(dR)])
+    e = np.empty(6)
+    np.subtract(T_a_target.position_m, T_a_current.position_m, out=e[:3])
+    e[3:] = rotation_log(T_a_target.rotation @ T_a_current.rotation.T)
+    return e
 
 
 def integrate_twist(T_a_b: Pose, twist_a: ArrayLike, dt_s: float) -> Pose:

@@ -22,6 +22,7 @@ consistent with it (method notes, "Sign conventions"), and the controller states
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -68,6 +69,20 @@ def average_wrench(samples: Sequence[Wrench]) -> Wrench | None:
     cycle averages the samples that arrived since the previous cycle (two, nominally). A
     non-finite sample is dropped here rather than allowed to poison the average.
     """
+    n = len(samples)
+    if n == 0:
+        return None
+    # Fast path, every cycle: the running sum is finite exactly when every sample is (a NaN
+    # or an infinity propagates into it). Summed in order and divided by n, as np.mean does
+    # along axis 0, so both paths give the same numbers.
+    acc = samples[0].wrench_tool.copy()
+    t_sum = samples[0].time_s
+    for s in samples[1:]:
+        acc += s.wrench_tool
+        t_sum += s.time_s
+    if math.isfinite(t_sum) and np.isfinite(acc).all():
+        acc /= n
+        return Wrench(t_sum / n, acc)
     good = [s for s in samples if s.is_finite()]
     if not good:
         return None
