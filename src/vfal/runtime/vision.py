@@ -40,6 +40,32 @@ class HolePoseOracle(Protocol):
     def hole_pose(self) -> Pose: ...
 
 
+class CaptureSchedule:
+    """Capture instants at a fixed rate on a polled clock: a capture is due at the first poll
+    at or after each tick ``k * period_s``; ticks passed during a long gap between polls are
+    skipped, not burst.
+
+    Args:
+        period_s: Capture period [s].
+    """
+
+    def __init__(self, period_s: float):
+        if not period_s > 0:
+            raise ValueError(f"period_s must be > 0, got {period_s}")
+        self.period_s = period_s
+        self.next_capture_s = 0.0
+
+    def due(self, now_s: float) -> bool:
+        """Whether to capture at ``now_s``; advances to the next tick when it is."""
+        # 1 ns of slack: a tick and the clock's whole-step time can differ by rounding.
+        if now_s + 1e-9 < self.next_capture_s:
+            return False
+        self.next_capture_s += self.period_s
+        while self.next_capture_s <= now_s:
+            self.next_capture_s += self.period_s
+        return True
+
+
 class TruthPlusNoiseVision:
     """Ground truth with the errors and timing of a pose estimator (simulation only).
 
@@ -51,14 +77,13 @@ class TruthPlusNoiseVision:
 
     def __init__(self, scenario: Scenario, oracle: HolePoseOracle, rng: np.random.Generator):
         v = scenario.vision
-        self.period_s = 1.0 / scenario.camera.rate_hz
+        self.schedule = CaptureSchedule(1.0 / scenario.camera.rate_hz)
         self.latency_s = v.latency_s
         self.estimator = FastPoseEstimator(
             v.position_noise_mm, v.rotation_noise_deg, v.latency_s, v.dropout_probability, rng
         )
         self.occlusions = [(o.start_s, o.start_s + o.duration_s) for o in scenario.occlusions]
         self.oracle = oracle
-        self.next_capture_s = 0.0
         self._in_flight: deque[TargetObservation] = deque()
         self.captures = 0
 
@@ -66,11 +91,8 @@ class TruthPlusNoiseVision:
         return any(a <= t < b for a, b in self.occlusions)
 
     def poll(self, now_s: float) -> list[TargetObservation]:
-        if now_s + 1e-9 >= self.next_capture_s:
+        if self.schedule.due(now_s):
             self._capture(now_s)
-            self.next_capture_s += self.period_s
-            while self.next_capture_s <= now_s:  # a long gap between polls: skip, don't burst
-                self.next_capture_s += self.period_s
         out = []
         while self._in_flight and self._in_flight[0].available_time_s <= now_s + 1e-9:
             out.append(self._in_flight.popleft())
@@ -126,14 +148,13 @@ class CadVision:
         self.estimator = estimator
         self.T_base_camera = T_base_camera
         self.T_object_hole = T_object_hole
-        self.period_s = 1.0 / rate_hz
+        self.schedule = CaptureSchedule(1.0 / rate_hz)
         self.latency_s = latency_s
-        self.next_capture_s = 0.0
         self._in_flight: deque[TargetObservation] = deque()
         self.captures = 0
 
     def poll(self, now_s: float) -> list[TargetObservation]:
-        if now_s + 1e-9 >= self.next_capture_s:
+        if self.schedule.due(now_s):
             frame = self.camera.capture()
             est = self.estimator.track(
                 frame.intrinsics.K, frame.rgb, frame.depth_m, frame.capture_time_s
@@ -141,9 +162,6 @@ class CadVision:
             self.captures += 1
             obs = to_observation(est, self.T_base_camera, self.T_object_hole, self.latency_s)
             self._in_flight.append(obs)
-            self.next_capture_s += self.period_s
-            while self.next_capture_s <= now_s:
-                self.next_capture_s += self.period_s
         out = []
         while self._in_flight and self._in_flight[0].available_time_s <= now_s + 1e-9:
             out.append(self._in_flight.popleft())
