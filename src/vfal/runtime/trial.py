@@ -16,6 +16,7 @@ add up to it. Units N^2 and (N m)^2; the torque is about the tool tip.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -23,6 +24,7 @@ import numpy as np
 
 from vfal.control import VFALController, method_config
 from vfal.control.stages import Event, Stage
+from vfal.runtime.frames import FrameSink, RenderingVision, TappedCamera
 from vfal.runtime.loop import ControlLoop, Cycle
 from vfal.runtime.vision import CadVision, TruthPlusNoiseVision, VisionSource
 from vfal.safety import SafetyConfig, SafetyLayer, SafetyState
@@ -82,12 +84,19 @@ class TrialObserver(Protocol):
     def on_event(self, time_s: float, name: str, detail: str = "") -> None: ...
 
 
-def make_vision(cell: SimCell, estimator: str) -> VisionSource:
+def make_vision(cell: SimCell, estimator: str, frames: TappedCamera | None = None) -> VisionSource:
     """The trial's vision source by name: ``fast`` (truth plus fitted noise and latency) or
-    ``cad`` (the CAD estimator on rendered frames, with the simulator's camera pose)."""
+    ``cad`` (the CAD estimator on rendered frames, with the simulator's camera pose).
+
+    With ``frames`` (a tap on the cell's camera) every capture at the vision rate lands in the
+    tap: the CAD estimator's own frames, or, for ``fast``, frames rendered for the purpose.
+    """
     scn = cell.scenario
     if estimator == "fast":
-        return TruthPlusNoiseVision(scn, cell, cell.rng_vision)
+        fast = TruthPlusNoiseVision(scn, cell, cell.rng_vision)
+        if frames is None:
+            return fast
+        return RenderingVision(fast, frames, scn.camera.rate_hz)
     if estimator == "cad":
         from vfal.perception import CadEstimatorConfig, CadPoseEstimator
         from vfal.perception.sim_model import cad_model_from_body
@@ -95,7 +104,7 @@ def make_vision(cell: SimCell, estimator: str) -> VisionSource:
         model = cad_model_from_body(cell.model)
         cam = cell.camera()
         return CadVision(
-            cam,
+            cam if frames is None else frames,
             CadPoseEstimator(model, CadEstimatorConfig()),
             cam.T_world_camera(),
             model.T_object_hole,
@@ -113,10 +122,15 @@ def run_trial(
     lambda_reg: float | None = None,
     estimator: str | None = None,
     recorder: TrialObserver | None = None,
+    frame_sinks: Sequence[FrameSink] = (),
 ) -> TrialResult:
     """Runs one trial. The seed fixes the base trajectory, the nut's draws and all noise, so
     every method sees the same world for the same seed (paired trials). ``estimator``
-    overrides the scenario's ``vision.estimator``; ``recorder`` observes every cycle."""
+    overrides the scenario's ``vision.estimator``; ``recorder`` observes every cycle.
+
+    ``frame_sinks`` (e.g. :class:`vfal.experiments.TrialVideo`) get the camera's frames at the
+    vision rate (``camera.rate_hz``), each after the cycle it was captured in; the frames do
+    not change the results (:mod:`vfal.runtime.frames`)."""
     from vfal.sim.cell import SimCell
 
     wall0 = time.perf_counter()
@@ -128,7 +142,8 @@ def run_trial(
         update={"fin_peaks": cfg.fin_peaks.model_copy(update={"expected_peaks": scenario.nut.fins})}
     )
     controller = VFALController(cfg)
-    vision = make_vision(cell, estimator or scenario.vision.estimator)
+    tap = TappedCamera(cell.camera()) if frame_sinks else None
+    vision = make_vision(cell, estimator or scenario.vision.estimator, tap)
     # The safety layer stands between the controller and the simulated arm, as on the robot:
     # the controller only ever sees the layer and the layer's wrench source.
     safety = SafetyLayer(cell.robot, SIM_SAFETY, wrench_source=cell.ft, clock=cell)
@@ -153,6 +168,10 @@ def run_trial(
             recorder.on_cycle(cell, c)
             for e in cmd.events:
                 recorder.on_event(c.time_s, e.value)
+        if tap is not None:
+            for frame in tap.take():
+                for sink in frame_sinks:
+                    sink.on_frame(frame, c)
         stage, info = cmd.stage, cmd.info
         for e in cmd.events:
             events[e.value] = events.get(e.value, 0) + 1
