@@ -18,6 +18,7 @@ from vfal.experiments.runner import (
 )
 from vfal.experiments.stats import CellStats, Interval, cell_stats, wilson_interval
 from vfal.experiments.tables import TABLES, Cell, TableDef, TableKind, get_table, table_names
+from vfal.experiments.video import TrialVideo, VideoError
 
 __all__ = [
     "RESULTS_FILE",
@@ -33,6 +34,8 @@ __all__ = [
     "TableKind",
     "TrialRecorder",
     "TrialSpec",
+    "TrialVideo",
+    "VideoError",
     "cell_stats",
     "get_table",
     "load_recording",

@@ -8,6 +8,11 @@ wrench, the newest target estimate and its age, the hole's true pose, which fins
 the panel. Events (M rows): time, name and detail (contact, fin peaks, recoveries, completion,
 the trial's outcome). Poses are in the robot base (= world) frame, positions [m], quaternions
 [w, x, y, z]; wrenches [N, N m] in the tool frame.
+
+Camera frames (K rows, only when the recorder is also one of the trial's frame sinks, see
+:func:`vfal.runtime.run_trial`): capture time, RGB (uint8) and depth (uint16, mm, 0 where
+invalid), every ``frame_stride``-th pixel of each row and column, and the intrinsics of the
+stored images.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from numpy.typing import NDArray
 from vfal.control.stages import Stage
 
 if TYPE_CHECKING:
+    from vfal.interfaces import RGBDFrame
     from vfal.runtime.loop import Cycle
     from vfal.sim.cell import SimCell
     from vfal.spatial import Pose, Wrench
@@ -30,6 +36,10 @@ STAGE_NAMES = tuple(s.value for s in Stage)
 _NAN3 = np.full(3, np.nan)
 _NAN4 = np.full(4, np.nan)
 _NAN6 = np.full(6, np.nan)
+# Depth is stored in whole millimetres (the depth noise is 0.5 mm at 0.5 m, scenario camera);
+# uint16 holds the camera's 5 m range (vfal.sim.camera.FAR_M).
+DEPTH_MM_PER_M = 1000.0
+DEPTH_MM_MAX = np.iinfo(np.uint16).max
 
 
 def _quat(T: Pose) -> NDArray[np.float64]:
@@ -38,15 +48,27 @@ def _quat(T: Pose) -> NDArray[np.float64]:
 
 
 class TrialRecorder:
-    """Collects one trial's cycles and events; :meth:`save` writes the NPZ file.
+    """Collects one trial's cycles and events, and its camera frames when it is also a frame
+    sink of the trial; :meth:`save` writes the NPZ file.
 
     The raw samples: at the first cycle the recorder wraps the cell's sensor ``read()`` (the
     loop's wrench source) with a pass-through that keeps the newest sample, so the first
     cycle's raw column is NaN.
+
+    Args:
+        meta: Stored as ``meta_json`` (method, scenario, seed, and the results line).
+        frame_stride: Keep every n-th pixel of each row and column of a camera frame (2: the
+            default 320 x 240 camera is stored at 160 x 120, a quarter of the bytes; plain
+            subsampling, so that depth is never averaged across an object's edge).
     """
 
-    def __init__(self, meta: dict[str, Any] | None = None):
+    def __init__(self, meta: dict[str, Any] | None = None, frame_stride: int = 2):
+        if frame_stride < 1:
+            raise ValueError(f"frame_stride: {frame_stride} must be >= 1")
         self.meta: dict[str, Any] = dict(meta or {})
+        self.frame_stride = frame_stride
+        self._frames: dict[str, list[Any]] = {}
+        self._frame_K: NDArray[np.float64] | None = None
         self._rows: dict[str, list[Any]] = {}
         self._events: list[tuple[float, str, str]] = []
         self._last_raw: NDArray[np.float64] = _NAN6
@@ -117,8 +139,25 @@ class TrialRecorder:
         """Called by the trial for each controller event and once at the end (``end``)."""
         self._events.append((float(time_s), str(name), str(detail)))
 
+    def on_frame(self, frame: RGBDFrame, cycle: Cycle) -> None:
+        """Called by the trial for each camera frame when the recorder is a frame sink."""
+        s = self.frame_stride
+        depth_mm = np.nan_to_num(frame.depth_m[::s, ::s], nan=0.0) * DEPTH_MM_PER_M
+        K = frame.intrinsics.K.copy()
+        K[:2] /= s  # pixel (s u, s v) of the full frame is pixel (u, v) of the stored one
+        f = self._frames
+        f.setdefault("frame_time_s", []).append(frame.capture_time_s)
+        f.setdefault("frame_rgb", []).append(np.ascontiguousarray(frame.rgb[::s, ::s]))
+        f.setdefault("frame_depth_mm", []).append(
+            np.clip(np.round(depth_mm), 0, DEPTH_MM_MAX).astype(np.uint16)
+        )
+        self._frame_K = K
+
     def arrays(self) -> dict[str, NDArray[Any]]:
         out: dict[str, NDArray[Any]] = {k: np.asarray(v) for k, v in self._rows.items()}
+        out.update({k: np.asarray(v) for k, v in self._frames.items()})
+        if self._frame_K is not None:
+            out["frame_K"] = self._frame_K
         out["stage_names"] = np.asarray(STAGE_NAMES)
         out["event_time_s"] = np.asarray([e[0] for e in self._events], float)
         out["event_name"] = np.asarray([e[1] for e in self._events], str)
@@ -149,6 +188,11 @@ class Recording:
     @property
     def n_cycles(self) -> int:
         return len(self.arrays["time_s"])
+
+    @property
+    def n_frames(self) -> int:
+        """Camera frames stored (0 for a recording without images)."""
+        return len(self.arrays.get("frame_time_s", ()))
 
     def stages(self) -> list[str]:
         names = self.arrays["stage_names"]
@@ -185,6 +229,7 @@ class Recording:
         return {
             **{k: v for k, v in self.meta.items() if k != "result"},
             "cycles": self.n_cycles,
+            "frames": self.n_frames,
             "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
             "time_in_stage_s": {k: round(v, 3) for k, v in stages.items()},
             "max_abs_force_n": float(np.nanmax(np.abs(w[:, :3]))) if len(w) else None,
@@ -256,5 +301,11 @@ def save_rrd(rec: Recording, path: Path) -> Path:
     for t, name, detail in rec.events():
         stream.set_time("time", duration=t)
         stream.log("events", rr.TextLog(f"{name} {detail}".strip()))
+    if rec.n_frames:
+        frames = zip(a["frame_time_s"], a["frame_rgb"], a["frame_depth_mm"], strict=True)
+        for t, rgb, depth in frames:
+            stream.set_time("time", duration=float(t))
+            stream.log("camera/rgb", rr.Image(rgb, color_model="RGB"))
+            stream.log("camera/depth", rr.DepthImage(depth, meter=DEPTH_MM_PER_M))
     stream.flush()
     return path
