@@ -5,6 +5,7 @@ Examples:
     vfal sim probe --scenario fixed --json
     vfal run --method vfal --scenario 3d --seed 4 --json
     vfal run --method vfal --scenario fixed --record runs/fixed.npz
+    vfal run --method vfal --scenario fixed --video runs/fixed.mp4 --record runs/fixed.rrd
     vfal bench main --trials 20 --workers 2 --out runs/main
     vfal view runs/fixed.npz
     vfal calibrate --scenario fixed --json
@@ -26,6 +27,7 @@ from vfal.scenario import ScenarioError, builtin_names, load_scenario
 
 if TYPE_CHECKING:
     from vfal.experiments.recording import TrialRecorder
+    from vfal.runtime.frames import FrameSink
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 sim_app = typer.Typer(
@@ -116,10 +118,26 @@ def run_cmd(
             "Rerun file beside the NPZ."
         ),
     ] = None,
+    video: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the camera's view of the trial: FILE.mp4 (mp4v) or FILE.avi (MJPG), "
+            "one frame per vision capture (the scenario's camera.rate_hz, played at that rate), "
+            "with time, stage and Fz drawn on it."
+        ),
+    ] = None,
+    record_images: Annotated[
+        bool | None,
+        typer.Option(
+            "--record-images/--no-record-images",
+            help="Store the camera frames in the --record file (default: when the trial "
+            "renders anyway, i.e. with --estimator cad or --video).",
+        ),
+    ] = None,
 ) -> None:
     """Run one insertion trial of a method in the simulated cell.
 
-    Example: vfal run --method vfal --scenario 3d --seed 4 --json
+    Example: vfal run --method vfal --scenario fixed --seed 0 --video runs/fixed.mp4 --json
     """
     from vfal.control import method_names
 
@@ -135,18 +153,48 @@ def run_cmd(
 
     if estimator is not None and estimator not in ESTIMATORS:
         _fail(f"unknown estimator '{estimator}': allowed values {list(ESTIMATORS)}")
+    if record_images and record is None:
+        _fail("--record-images needs --record FILE")
     recorder = None
+    sinks: list[FrameSink] = []
     if record is not None:
         from vfal.experiments.recording import TrialRecorder
 
         recorder = TrialRecorder({"method": method, "scenario": scn.name, "seed": seed})
+        renders = video is not None or (estimator or scn.vision.estimator) == "cad"
+        if record_images or (record_images is None and renders):
+            sinks.append(recorder)
+    writer = None
+    if video is not None:
+        from vfal.experiments.video import TrialVideo, VideoError
+
+        try:
+            writer = TrialVideo.for_scenario(video, scn)
+        except VideoError as err:
+            _fail(str(err))
+            return
+        sinks.append(writer)
     try:
         result = run_trial(
-            scn, method, seed, lambda_reg=lambda_, estimator=estimator, recorder=recorder
+            scn,
+            method,
+            seed,
+            lambda_reg=lambda_,
+            estimator=estimator,
+            recorder=recorder,
+            frame_sinks=sinks,
         )
     except ValueError as err:  # e.g. a lambda for a method without a regulariser
+        if writer is not None:
+            writer.close()
+            writer.path.unlink(missing_ok=True)
         _fail(str(err))
         return
+    finally:  # an interrupted trial still leaves a playable video of what it ran
+        if writer is not None:
+            writer.close()
+    if writer is not None:
+        typer.echo(f"video: {writer.path} ({writer.frames_written} frames)", err=True)
     line = result.to_json()
     if recorder is not None and record is not None:
         recorder.meta["result"] = line
