@@ -106,7 +106,37 @@ def test_sync_vfal_decides_once_per_estimate() -> None:
     assert all(r.n_observations > 0 for r in decided)
     # 20 Hz estimates in 125 Hz cycles: one decision per 6.25 cycles.
     assert len(decided) / len(insert) == pytest.approx(1 / 6.25, rel=0.1)
-    assert method_config("sync_vfal").target_filter.compensate_latency is False
+    # The approach stage is the shared (compensated) one; only the contact stage blocks.
+    cfg = method_config("sync_vfal")
+    assert cfg.target_filter.compensate_latency and not cfg.method.contact_latency_compensation
+
+
+@pytest.mark.parametrize("name", ["sync_vfal", "high_frequency_controller"])
+def test_blocking_methods_see_the_target_uncompensated_in_contact(name: str) -> None:
+    """A target moving at v, seen with latency L: the shared filter predicts it where it is;
+    the blocking pipelines' contact view trails it by about v L (the paper's asynchrony
+    argument), while vfal's contact view is the shared filter itself."""
+    from vfal.control.target_filter import TargetObservation
+    from vfal.spatial import Pose
+
+    v, L = np.array([0.04, 0.0, 0.0]), 0.08
+    ctl = VFALController(method_config(name))
+    for k in range(40):  # 2 s of 20 Hz estimates, no noise
+        t_cap = 0.05 * k
+        T = Pose(np.array([0.6, 0.0, 0.1]) + v * t_cap, np.eye(3))
+        ctl._contact_filter.add(TargetObservation(t_cap, t_cap + L, T), t_cap + L)
+        ctl.filter.add(TargetObservation(t_cap, t_cap + L, T), t_cap + L)
+    t = 0.05 * 39 + L
+    truth = 0.6 + v[0] * t
+    shared = ctl.filter.predict(t).position_m[0]
+    contact = ctl._contact_filter.predict(t).position_m[0]
+    # Noise-free constant velocity: the compensated filter is exact to its settling (< 0.1 mm
+    # after 2 s); the uncompensated one folds each pose in L late, so it trails by v L = 3.2 mm
+    # (within 20%: its velocity estimate is right, only the timing is off).
+    assert abs(shared - truth) < 1e-4
+    assert truth - contact == pytest.approx(v[0] * L, rel=0.2)
+    vf = VFALController(method_config("vfal"))
+    assert vf._contact_filter is vf.filter
 
 
 def test_high_frequency_controller_decides_every_cycle_on_held_force() -> None:

@@ -54,9 +54,12 @@ class TargetFilterConfig(_Frozen):
     """Std of a vision position estimate [m] (chosen: FoundationPose-class estimator, ~1-2 mm)."""
     rotation_noise_std_rad: float = Field(0.02, gt=0.0, le=3.2)
     """Std of a vision rotation estimate [rad] (chosen: ~1 deg)."""
-    accel_psd_m2_s3: float = Field(2e-3, gt=0.0, le=1e3)
-    """White-acceleration spectral density of the position model [m^2/s^3] (chosen: allows
-    ~0.05 m/s^2 manoeuvres of the sliders without lagging)."""
+    accel_psd_m2_s3: float = Field(6e-3, gt=0.0, le=1e3)
+    """White-acceleration spectral density of the position model [m^2/s^3] (chosen: q ~ a^2 T
+    for the 3D stage's 0.2 m/s^2 direction changes lasting ~0.15 s; measured over 30 seeds,
+    2e-3 gave VFAL 25/30 on 3d and 29/30 on 1d, 6e-3 gave 27/30 and 30/30, 1e-2 with a
+    0.7 mm measurement std 26/30 and 20/30: a filter that follows the noise hurts the 1D
+    base, docs/control.md)."""
     ang_accel_psd_rad2_s3: float = Field(1e-2, gt=0.0, le=1e3)
     """White angular-acceleration spectral density [rad^2/s^3] (chosen)."""
     initial_speed_std_m_s: float = Field(0.1, gt=0.0, le=10.0)
@@ -229,6 +232,10 @@ class MethodConfig(_Frozen):
     decide_on_vision: bool = False
     """Synchronous: a new decision only on cycles where a new estimate arrived (blocking on the
     pose estimator), the command is held in between."""
+    contact_latency_compensation: bool = True
+    """False: in contact the pose target comes from a filter that folds each estimate in at its
+    arrival, not its capture (the blocking pipelines, which have no asynchronous filter); the
+    shared approach stage keeps the compensated filter."""
     force_at_vision_rate: bool = False
     """The wrench is sampled only on cycles where a new estimate arrived and held in between."""
     terminal_velocity: TerminalVelocity = TerminalVelocity.FILTER

@@ -124,6 +124,13 @@ class VFALController:
         self.config = config if config is not None else ControllerConfig()
         c = self.config
         self.filter = TargetFilter(c.target_filter)
+        # The blocking pipelines' contact-stage view of the target: the same estimates, folded
+        # in as they arrive (methods.py: sync_vfal, high_frequency_controller).
+        self._contact_filter = (
+            self.filter
+            if c.method.contact_latency_compensation
+            else TargetFilter(c.target_filter.model_copy(update={"compensate_latency": False}))
+        )
         self.model = LinearForceModel(config=c.lml)
         self.fins = FinPeakDetector(c.fin_peaks)
         self.tracker = ApproachTracker(c.tracker)
@@ -159,6 +166,8 @@ class VFALController:
     def reset(self) -> None:
         """A new task: forget the target, the model, the stage and the counters' state."""
         self.filter.reset()
+        if self._contact_filter is not self.filter:
+            self._contact_filter.reset()
         self.model.reset()
         self.fins.reset()
         self.stages.reset()
@@ -177,6 +186,7 @@ class VFALController:
         self._held_wrench: FloatArray | None = None
         self._twist_f = np.zeros(6)  # low-passed terminal twist actually commanded
         self._twist_fb = _ZERO6  # contact stage: the control's velocity term, not low-passed
+        self._decision_twist = _ZERO6  # sync_vfal: the last decision's terminal twist
 
     # -- the cycle ----------------------------------------------------------------------------
 
@@ -200,6 +210,8 @@ class VFALController:
         new_vision = False
         for obs in new_observations:
             outcome = self.filter.add(obs, now_s)
+            if self._contact_filter is not self.filter:
+                self._contact_filter.add(obs, now_s)
             if outcome in (ObservationOutcome.REJECTED_OUTLIER, ObservationOutcome.INVALID):
                 events.append(Event.OBSERVATION_REJECTED)
             elif outcome is ObservationOutcome.STALE:
@@ -269,16 +281,21 @@ class VFALController:
             if m.contact_policy is ContactPolicy.VISION:
                 cmd = self._vision_insert(now_s, T_tool)
             elif m.decide_on_vision and not new_vision and new_stage is Stage.INSERT:
-                # Blocked on the estimator: the robot goes on executing the last command, its
-                # pose carried along by its terminal velocity (docs/control.md, methods).
+                # Blocked on the estimator: the robot goes on executing the last decision, its
+                # pose carried along by that decision's terminal velocity (docs/control.md,
+                # methods). The decision's velocity, not the last cycle's output: that carries
+                # the one-cycle feedback term and the smoothing state, which held for a whole
+                # decision period would integrate into a lateral drive of their own.
                 last = self._last
+                tw = self._decision_twist
                 cmd = PoseTarget(
-                    last.position_m + last.twist[:3] * c_dt,
-                    exp_so3(last.twist[3:] * c_dt) @ last.rotation,
-                    last.twist,
+                    last.position_m + tw[:3] * c_dt,
+                    exp_so3(tw[3:] * c_dt) @ last.rotation,
+                    tw,
                 )
             else:
                 cmd, lam, u = self._force_insert(now_s, T_tool, F_tool, fresh_force, health)
+                self._decision_twist = cmd.twist
         else:
             cmd = self._lift_or_retreat(new_stage, now_s)
         twist_out = self._smooth_twist(cmd.twist)
@@ -449,7 +466,7 @@ class VFALController:
         # A lost track is never extrapolated: the force-only fallbacks (v_pre, p) take over.
         pred = None
         if self._needs_prediction_in_contact and not health.lost:
-            pred = self._prediction(now_s)
+            pred = self._contact_filter.predict(now_s + c.execution_lead_s)
         if m.terminal_velocity is TerminalVelocity.FILTER and pred is not None:
             v_ref = pred.twist
         else:

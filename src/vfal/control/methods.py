@@ -17,15 +17,17 @@ name                             what it is
 ``sync_vfal``                    (iv) Synchronous VFAL: VFAL with vision and force
                                  synchronised by blocking on each pose estimate: one decision
                                  per new estimate (20 Hz), the command held in between, the
-                                 estimate used as it arrives (no latency compensation: the
-                                 blocking pipeline has no asynchronous filter to fold it in at
-                                 its capture time).
+                                 estimate used as it arrives in contact (no latency
+                                 compensation there: the blocking pipeline has no asynchronous
+                                 filter to fold it in at its capture time). The approach stage
+                                 is the shared one.
 ``vfal``                         (v) VFAL: asynchronous, a decision every 8 ms cycle, vision
                                  folded in at its capture time, lambda = 0.1, LML on.
 ``vfal_no_online_learning``      Ablation: VFAL with G fixed at G0.
 ``high_frequency_controller``    Ablation: setpoints at 125 Hz but force sensed at the vision
-                                 rate, synchronised as in sync_vfal (no compensation; the wrench
-                                 and the learning pair refresh only with a new estimate).
+                                 rate, synchronised as in sync_vfal (no compensation in
+                                 contact; the wrench and the learning pair refresh only with a
+                                 new estimate).
 ``vfal_adaptive``                Beyond the paper: VFAL with lambda adapted to the target
                                  filter's confidence (:func:`.vision_regularised.adaptive_lambda`).
 ===============================  =============================================================
@@ -75,7 +77,11 @@ METHODS: dict[str, tuple[MethodConfig, float | None, bool]] = {
         0.0,
         True,
     ),
-    "sync_vfal": (MethodConfig(name="sync_vfal", decide_on_vision=True), None, False),
+    "sync_vfal": (
+        MethodConfig(name="sync_vfal", decide_on_vision=True, contact_latency_compensation=False),
+        None,
+        True,
+    ),
     "vfal": (MethodConfig(name="vfal"), None, True),
     "vfal_no_online_learning": (
         MethodConfig(name="vfal_no_online_learning", learn_online=False),
@@ -83,9 +89,13 @@ METHODS: dict[str, tuple[MethodConfig, float | None, bool]] = {
         True,
     ),
     "high_frequency_controller": (
-        MethodConfig(name="high_frequency_controller", force_at_vision_rate=True),
+        MethodConfig(
+            name="high_frequency_controller",
+            force_at_vision_rate=True,
+            contact_latency_compensation=False,
+        ),
         None,
-        False,
+        True,
     ),
     "vfal_adaptive": (MethodConfig(name="vfal_adaptive", adaptive_lambda=True), None, True),
 }
