@@ -9,7 +9,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from vfal.control.so3 import exp_so3, log_so3
+from vfal.control.so3 import (
+    exp3,
+    exp_so3,
+    log3,
+    log_so3,
+    mat_mul,
+    mat_mul_nt,
+    mat_mul_tn,
+    mat_t_vec,
+    mat_vec,
+)
 
 unit = st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3)
 angles = st.one_of(
@@ -34,3 +44,26 @@ def test_exp_and_log_match_scipy(axis: tuple[float, float, float], angle: float)
         np.testing.assert_allclose(back, rv, atol=1e-9)
     # At and near pi, rv and -rv are the same rotation: compare rotations instead.
     np.testing.assert_allclose(exp_so3(back), R, atol=1e-9)
+
+
+@given(
+    a=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
+    b=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
+    v=st.tuples(*[st.floats(-10.0, 10.0)] * 3),
+)
+@settings(max_examples=100, deadline=None)
+def test_float_products_match_numpy(
+    a: tuple[float, float, float], b: tuple[float, float, float], v: tuple[float, float, float]
+) -> None:
+    A, B = exp3(*a), exp3(*b)
+    An, Bn = np.array(A).reshape(3, 3), np.array(B).reshape(3, 3)
+    # Same sums of three products as NumPy's, possibly in another order or without FMA:
+    # agreement to a few ulp of O(1) entries; 1e-14 leaves margin, a wrong index is O(1).
+    np.testing.assert_allclose(np.array(mat_mul(A, B)).reshape(3, 3), An @ Bn, atol=1e-14)
+    np.testing.assert_allclose(np.array(mat_mul_tn(A, B)).reshape(3, 3), An.T @ Bn, atol=1e-14)
+    np.testing.assert_allclose(np.array(mat_mul_nt(A, B)).reshape(3, 3), An @ Bn.T, atol=1e-14)
+    np.testing.assert_allclose(mat_vec(A, *v), An @ np.array(v), atol=1e-13)
+    np.testing.assert_allclose(mat_t_vec(A, *v), An.T @ np.array(v), atol=1e-13)
+    # The array forms are the float forms (one implementation): bit-identical.
+    assert np.array_equal(exp_so3(np.array(a)), An)
+    assert np.array_equal(log_so3(An), np.array(log3(A)))

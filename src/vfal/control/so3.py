@@ -1,17 +1,24 @@
-"""Rotation vector <-> matrix maps for the 125 Hz hot path.
+"""Rotation maps and 3x3 products for the 125 Hz hot path, in plain Python floats.
 
-``scipy.spatial.transform.Rotation`` costs ~10-20 us per construction, which would dominate the
-control step; these closed forms cost ~2-4 us. Tested against scipy in tests/control/test_so3.py.
+``scipy.spatial.transform.Rotation`` costs ~10-20 us per construction and every small NumPy call
+~1-3 us, which would dominate the control step; on 3-vectors and 3x3 matrices plain floats are
+cheaper than any array call. A rotation matrix here is a ``Mat3``: its nine entries row-major,
+``(r00, r01, r02, r10, ..., r22)``. :func:`exp_so3` and :func:`log_so3` are the array forms of
+the same maps, for callers that hold arrays. Tested against scipy in tests/control/test_so3.py.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+Mat3 = tuple[float, ...]
+"""A 3x3 matrix as its nine entries, row-major."""
+Vec3 = tuple[float, float, float]
 
 _SMALL_ANGLE_RAD = 1e-6
 """Below this angle the series forms are exact to double precision (next term ~ theta^2/6)."""
@@ -20,43 +27,127 @@ _NEAR_PI_RAD = math.pi - 1e-3
 theta, has too few significant digits left)."""
 
 
-def exp_so3(rotvec_rad: FloatArray) -> FloatArray:
-    """Rodrigues: rotation matrix (3, 3) of a rotation vector (3,) [rad]."""
-    x, y, z = float(rotvec_rad[0]), float(rotvec_rad[1]), float(rotvec_rad[2])
+def exp3(x: float, y: float, z: float) -> Mat3:
+    """Rodrigues: rotation matrix of the rotation vector (x, y, z) [rad]."""
     theta = math.sqrt(x * x + y * y + z * z)
     if theta < _SMALL_ANGLE_RAD:
         a, b = 1.0, 0.5
     else:
         a = math.sin(theta) / theta
         b = (1.0 - math.cos(theta)) / (theta * theta)
-    return np.array(
-        [
-            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
-            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
-            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
-        ]
+    return (
+        1.0 - b * (y * y + z * z),
+        b * x * y - a * z,
+        b * x * z + a * y,
+        b * x * y + a * z,
+        1.0 - b * (x * x + z * z),
+        b * y * z - a * x,
+        b * x * z - a * y,
+        b * y * z + a * x,
+        1.0 - b * (x * x + y * y),
     )
 
 
-def log_so3(R: FloatArray) -> FloatArray:
-    """Rotation vector (3,) [rad], angle in [0, pi], of a rotation matrix (3, 3)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+def log3(R: Sequence[float]) -> Vec3:
+    """Rotation vector [rad], angle in [0, pi], of a rotation matrix (nine entries, row-major)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     wx, wy, wz = r21 - r12, r02 - r20, r10 - r01
     c = 0.5 * (r00 + r11 + r22 - 1.0)
     s = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz)
     # atan2 keeps theta accurate at both ends, where acos(c) or asin(s) lose digits.
     theta = math.atan2(s, c)
     if theta < _SMALL_ANGLE_RAD:
-        return np.array([0.5 * wx, 0.5 * wy, 0.5 * wz])
+        return (0.5 * wx, 0.5 * wy, 0.5 * wz)
     if theta < _NEAR_PI_RAD:
         k = 0.5 * theta / s
-        return np.array([k * wx, k * wy, k * wz])
+        return (k * wx, k * wy, k * wz)
     # Near pi the antisymmetric part vanishes; the axis comes from the symmetric part,
     # (R + R')/2 = cos(theta) I + (1 - cos(theta)) a a', and its sign from the remainder of w.
-    A = (0.5 * (R + R.T) - c * np.eye(3)) / (1.0 - c)
-    j = int(np.argmax(np.diag(A)))
-    axis = A[:, j] / math.sqrt(max(float(A[j, j]), 1e-300))
-    if axis[0] * wx + axis[1] * wy + axis[2] * wz < 0.0:
-        axis = -axis
-    out: FloatArray = theta * axis / float(np.linalg.norm(axis))
-    return out
+    d = 1.0 - c
+    A = (
+        ((r00 - c) / d, 0.5 * (r01 + r10) / d, 0.5 * (r02 + r20) / d),
+        (0.5 * (r10 + r01) / d, (r11 - c) / d, 0.5 * (r12 + r21) / d),
+        (0.5 * (r20 + r02) / d, 0.5 * (r21 + r12) / d, (r22 - c) / d),
+    )
+    diag = (A[0][0], A[1][1], A[2][2])
+    j = diag.index(max(diag))
+    n = math.sqrt(max(diag[j], 1e-300))
+    ax, ay, az = A[0][j] / n, A[1][j] / n, A[2][j] / n
+    if ax * wx + ay * wy + az * wz < 0.0:
+        ax, ay, az = -ax, -ay, -az
+    nrm = math.sqrt(ax * ax + ay * ay + az * az)
+    return (theta * ax / nrm, theta * ay / nrm, theta * az / nrm)
+
+
+def mat_mul(A: Sequence[float], B: Sequence[float]) -> Mat3:
+    """A B for 3x3 matrices (row-major nine entries)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a1 * b3 + a2 * b6,
+        a0 * b1 + a1 * b4 + a2 * b7,
+        a0 * b2 + a1 * b5 + a2 * b8,
+        a3 * b0 + a4 * b3 + a5 * b6,
+        a3 * b1 + a4 * b4 + a5 * b7,
+        a3 * b2 + a4 * b5 + a5 * b8,
+        a6 * b0 + a7 * b3 + a8 * b6,
+        a6 * b1 + a7 * b4 + a8 * b7,
+        a6 * b2 + a7 * b5 + a8 * b8,
+    )
+
+
+def mat_mul_tn(A: Sequence[float], B: Sequence[float]) -> Mat3:
+    """A' B for 3x3 matrices (row-major nine entries)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a3 * b3 + a6 * b6,
+        a0 * b1 + a3 * b4 + a6 * b7,
+        a0 * b2 + a3 * b5 + a6 * b8,
+        a1 * b0 + a4 * b3 + a7 * b6,
+        a1 * b1 + a4 * b4 + a7 * b7,
+        a1 * b2 + a4 * b5 + a7 * b8,
+        a2 * b0 + a5 * b3 + a8 * b6,
+        a2 * b1 + a5 * b4 + a8 * b7,
+        a2 * b2 + a5 * b5 + a8 * b8,
+    )
+
+
+def mat_mul_nt(A: Sequence[float], B: Sequence[float]) -> Mat3:
+    """A B' for 3x3 matrices (row-major nine entries)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    return (
+        a0 * b0 + a1 * b1 + a2 * b2,
+        a0 * b3 + a1 * b4 + a2 * b5,
+        a0 * b6 + a1 * b7 + a2 * b8,
+        a3 * b0 + a4 * b1 + a5 * b2,
+        a3 * b3 + a4 * b4 + a5 * b5,
+        a3 * b6 + a4 * b7 + a5 * b8,
+        a6 * b0 + a7 * b1 + a8 * b2,
+        a6 * b3 + a7 * b4 + a8 * b5,
+        a6 * b6 + a7 * b7 + a8 * b8,
+    )
+
+
+def mat_vec(A: Sequence[float], x: float, y: float, z: float) -> Vec3:
+    """A (x, y, z) for a 3x3 matrix (row-major nine entries)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    return (a0 * x + a1 * y + a2 * z, a3 * x + a4 * y + a5 * z, a6 * x + a7 * y + a8 * z)
+
+
+def mat_t_vec(A: Sequence[float], x: float, y: float, z: float) -> Vec3:
+    """A' (x, y, z) for a 3x3 matrix (row-major nine entries)."""
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    return (a0 * x + a3 * y + a6 * z, a1 * x + a4 * y + a7 * z, a2 * x + a5 * y + a8 * z)
+
+
+def exp_so3(rotvec_rad: FloatArray) -> FloatArray:
+    """Rodrigues: rotation matrix (3, 3) of a rotation vector (3,) [rad]."""
+    x, y, z = float(rotvec_rad[0]), float(rotvec_rad[1]), float(rotvec_rad[2])
+    return np.array(exp3(x, y, z)).reshape(3, 3)
+
+
+def log_so3(R: FloatArray) -> FloatArray:
+    """Rotation vector (3,) [rad], angle in [0, pi], of a rotation matrix (3, 3)."""
+    return np.array(log3(R.ravel().tolist()))
