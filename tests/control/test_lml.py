@@ -176,3 +176,40 @@ def test_update_rejects_bad_input_without_touching_state() -> None:
     with pytest.raises(ValueError, match="expected shape"):
         model.update(np.ones(18), np.zeros(M))
     assert np.array_equal(model.G, G0)
+
+
+def test_update_is_in_place_and_the_views_follow_the_model() -> None:
+    model = LinearForceModel()
+    G, Sigma, v0 = model.G, model.Sigma, model.version
+    G_before, Sigma_before = G.copy(), Sigma.copy()
+    model.update(np.ones(N), np.ones(M))
+    # dger with overwrite_a updates the stacked buffer itself (a silent copy would leave G and
+    # Sigma at the prior): the views taken before the update show the new values.
+    assert model.G is G and model.Sigma is Sigma
+    assert not np.array_equal(G, G_before) and not np.array_equal(Sigma, Sigma_before)
+    assert model.version > v0
+    with pytest.raises(ValueError, match="read-only"):
+        model.G[0, 0] = 1.0  # a cache keyed on version must see every change of G
+
+
+def test_assignment_is_validated_and_counted() -> None:
+    model = LinearForceModel()
+    v0 = model.version
+    G1 = np.full((M, N), 0.5)
+    model.G = G1
+    assert np.array_equal(model.G, G1) and model.version > v0
+    with pytest.raises(ValueError, match="G: expected shape"):
+        model.G = np.zeros((M, N - 1))
+    with pytest.raises(ValueError, match="Sigma: must be positive semi-definite"):
+        model.Sigma = -np.eye(N)
+    with pytest.raises(ValueError, match="Q: must be symmetric"):
+        model.Q = np.triu(np.ones((N, N)))
+    # A new Q is what the next update adds (checked against the Kronecker-form filter).
+    Q = 1e-2 * np.eye(N)
+    model.Q = Q
+    ref = KroneckerKF(model.G, model.Sigma, Q)
+    w, y = np.linspace(-1.0, 1.0, N), np.arange(M, dtype=float)
+    model.update(w, y)
+    ref.update(w, y)
+    # Same tolerance argument as test_lml_equals_kronecker_kalman_filter.
+    np.testing.assert_allclose(model.G, ref.G, rtol=0.0, atol=1e-9)

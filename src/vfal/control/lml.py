@@ -29,11 +29,23 @@ Update (LML): a Kalman filter over vec(G) with random-walk dynamics and the meas
 normalised to 1, so ONE covariance ``Sigma`` (19 x 19) is shared by the six rows:
 
     Sigma- = Sigma + Q;  z = y - G s;  c = s' Sigma- s + 1;  l = Sigma- s / c
-    G <- G + z l';       Sigma <- (I - l s') Sigma- (I - l s')' + l l'   (Joseph form,
-                                                                        expanded, O(19^2))
+    G <- G + z l';       Sigma <- (I - l s') Sigma- (I - l s')' + l l'   (Joseph form)
 
 O(19^2) per step instead of the O(114^3) of the Kronecker-form filter it equals
 (tests/control/test_lml.py).
+
+Evaluation (the 125 Hz hot path, where each NumPy call costs microseconds): with the gain
+``l = Sigma- s / c`` the Joseph form equals ``Sigma- - k k'``, ``k = Sigma- s / sqrt(c)``, and the
+mean update is ``G + (z / sqrt(c)) k'``. G and Sigma are kept stacked in one (25, 19) buffer
+``[G; Sigma]``, so one product gives ``[G s; Sigma- s]`` and ONE rank-one update (BLAS ``dger``,
+in place) applies both:
+
+    [G; Sigma] <- [G; Sigma-] - r r_Sigma',   r = [G s - y; Sigma- s] / sqrt(c)
+
+(``r_Sigma`` its last 19 entries). The Sigma part ``-r_i r_j`` is the same product for (i, j)
+and (j, i), so Sigma stays exactly symmetric, and it is a PSD-preserving downdate up to
+roundoff (``Sigma- - k k'`` is the posterior covariance itself, not a difference of two
+estimates); tests/control/test_lml.py checks both over 10^5 near-degenerate updates.
 """
 
 from __future__ import annotations
@@ -42,6 +54,7 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.blas import dger as _dger
 
 from vfal.control.config import LMLConfig
 
@@ -108,8 +121,12 @@ class LinearForceModel:
         config: Source of the defaults (default :class:`LMLConfig()`).
 
     Attributes:
-        G: Current model (6, 19).
-        Sigma: Current covariance shared by G's rows (19, 19), in units of the measurement noise.
+        G: Current model (6, 19), a read-only view that follows the model (``.copy()`` it to
+            keep a snapshot); assigning a (6, 19) array sets it.
+        Sigma: Current covariance shared by G's rows (19, 19), in units of the measurement noise;
+            a read-only view like ``G``, assignable (symmetric PSD checked).
+        Q: Process noise (19, 19); assignable (symmetric PSD checked).
+        version: Changes whenever G does (update, reset, assignment), for caches keyed on G.
 
     Raises:
         ValueError: wrong shape, non-finite entries, or a non-symmetric / non-PSD covariance.
@@ -126,20 +143,53 @@ class LinearForceModel:
         cfg = config if config is not None else LMLConfig()
         self._G0 = prior_G(cfg) if G0 is None else _matrix(G0, (N_WRENCH, N_STATE), "G0")
         self._Sigma0 = prior_Sigma(cfg) if Sigma0 is None else _covariance(Sigma0, "Sigma0")
-        self.Q: FloatArray = (
-            cfg.q_fraction_per_cycle * self._Sigma0 if Q is None else _covariance(Q, "Q")
-        )
-        self.G: FloatArray = self._G0.copy()
-        self.Sigma: FloatArray = self._Sigma0.copy()
+        # [G; Sigma] and [0; Q], column-major so that dger updates the buffer in place.
+        self._GS = np.zeros((N_WRENCH + N_STATE, N_STATE), order="F")
+        self._QS = np.zeros((N_WRENCH + N_STATE, N_STATE), order="F")
+        self._G_view = self._GS[:N_WRENCH]
+        self._Sigma_view = self._GS[N_WRENCH:]
+        self._G_view.flags.writeable = False
+        self._Sigma_view.flags.writeable = False
+        self.version = 0
+        self.Q = cfg.q_fraction_per_cycle * self._Sigma0 if Q is None else Q
+        self.reset()
+
+    @property
+    def G(self) -> FloatArray:
+        return self._G_view
+
+    @G.setter
+    def G(self, value: ArrayLike) -> None:
+        self._GS[:N_WRENCH] = _matrix(value, (N_WRENCH, N_STATE), "G")
+        self.version += 1
+
+    @property
+    def Sigma(self) -> FloatArray:
+        return self._Sigma_view
+
+    @Sigma.setter
+    def Sigma(self, value: ArrayLike) -> None:
+        self._GS[N_WRENCH:] = _covariance(value, "Sigma")
+
+    @property
+    def Q(self) -> FloatArray:
+        return self._Q
+
+    @Q.setter
+    def Q(self, value: ArrayLike) -> None:
+        self._Q: FloatArray = _covariance(value, "Q")
+        self._Q.flags.writeable = False
+        self._QS[N_WRENCH:] = self._Q
 
     def reset(self) -> None:
         """Back to G0 and Sigma0 (a new insertion attempt)."""
-        self.G = self._G0.copy()
-        self.Sigma = self._Sigma0.copy()
+        self._GS[:N_WRENCH] = self._G0
+        self._GS[N_WRENCH:] = self._Sigma0
+        self.version += 1
 
     def predict(self, s: ArrayLike) -> FloatArray:
         """Predicted wrench (6,) [N, N m] for the state s (19,)."""
-        out: FloatArray = self.G @ _state(s)
+        out: FloatArray = self._G_view @ _state(s)
         return out
 
     def update(self, s: ArrayLike, wrench: ArrayLike) -> None:
@@ -158,23 +208,19 @@ class LinearForceModel:
 
     def update_unchecked(self, s: FloatArray, wrench: FloatArray) -> None:
         """:meth:`update` without the input checks, for the 125 Hz hot path: ``s`` (19,) and
-        ``wrench`` (6,) must be finite float64 arrays (the controller guarantees it)."""
-        outer = np.multiply.outer
-        Sm = self.Sigma + self.Q
-        Sw = Sm.dot(s)
-        c = Sw.dot(s) + 1.0
-        gain = Sw / c
-        self.G = self.G + outer(wrench - self.G.dot(s), gain)
-        # Joseph form (I - l s') Sm (I - l s')' + l l', expanded to rank-one terms, O(19^2):
-        # Sm - l Sw' - Sw l' + c l l'. It is first-order insensitive to roundoff in the gain
-        # (the point of Joseph's form) and symmetric in floating point by construction
-        # (x_i y_j + y_i x_j is the same sum either way round; k_i k_j = k_j k_i).
-        X = outer(gain, Sw)
-        k = gain * math.sqrt(c)
-        X += X.T  # one sum per element pair, so the result stays exactly symmetric
-        Sm -= X
-        Sm += outer(k, k)
-        self.Sigma = Sm
+        ``wrench`` (6,) must be finite float64 arrays (the controller guarantees it). See the
+        module docstring for the stacked evaluation."""
+        GS = self._GS
+        np.add(GS, self._QS, out=GS)  # Sigma- = Sigma + Q; the G rows gain exact zeros
+        r = GS.dot(s)  # [G s; Sigma- s]
+        r_Sigma = r[N_WRENCH:]
+        c = float(r_Sigma.dot(s)) + 1.0
+        r[:N_WRENCH] -= wrench
+        r *= 1.0 / math.sqrt(c)
+        # GS -= r r_Sigma': G += z l' and Sigma = Sigma- - k k', in place (overwrite_a on a
+        # Fortran-ordered float64 buffer; tests/control/test_lml.py checks it is not a copy).
+        _dger(-1.0, r, r_Sigma, a=GS, overwrite_a=1)
+        self.version += 1
 
 
 def _state(s: ArrayLike) -> FloatArray:
