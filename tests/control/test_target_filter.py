@@ -175,3 +175,16 @@ def test_rotation_and_angular_velocity_are_tracked() -> None:
     # own lag from the white-acceleration prior (well under 1e-3 rad at 2 s).
     np.testing.assert_allclose(pred.angular_velocity_rad_s, R0 @ w, atol=1e-3)
     np.testing.assert_allclose(pred.rotation, R0 @ exp_so3(w * 2.06), atol=1e-3)
+
+
+def test_predict_floats_is_predict() -> None:
+    f = TargetFilter()
+    w = np.array([0.01, -0.02, 0.1])
+    for t in np.arange(0.0, 1.0, VISION_PERIOD):
+        f.add(_obs(t, 0.06, np.array([0.3 + 0.02 * t, 0.0, 0.1]), R0 @ exp_so3(w * t)), t + 0.06)
+    a = f.predict(1.1)
+    position, rotation, twist = f.predict_floats(1.1)
+    # The array form is built from the float form: bit-identical.
+    assert np.array_equal(a.position_m, position)
+    assert np.array_equal(a.rotation, np.array(rotation).reshape(3, 3))
+    assert np.array_equal(a.twist, twist) and not a.twist.flags.writeable

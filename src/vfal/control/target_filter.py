@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfal.control.config import TargetFilterConfig
-from vfal.control.so3 import exp_so3, log_so3
+from vfal.control.so3 import Mat3, Vec3, exp3, log3, mat_mul, mat_mul_tn, mat_vec
 from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
@@ -125,14 +125,15 @@ class TrackingHealth(NamedTuple):
 
 
 class _Belief(NamedTuple):
-    """Filter state at time t: six independent [value, rate] pairs and their 2x2 covariances."""
+    """Filter state at time t: six independent [value, rate] pairs and their 2x2 covariances,
+    as Python floats (six entries each: x, y, z [m], rotation vector [rad])."""
 
     t_s: float
-    x: FloatArray  # (6,) value
-    v: FloatArray  # (6,) rate
-    P00: FloatArray  # (6,) var(value)
-    P01: FloatArray  # (6,) cov(value, rate)
-    P11: FloatArray  # (6,) var(rate)
+    x: tuple[float, ...]  # value
+    v: tuple[float, ...]  # rate
+    P00: tuple[float, ...]  # var(value)
+    P01: tuple[float, ...]  # cov(value, rate)
+    P11: tuple[float, ...]  # var(rate)
     rejections: int
     nis_ema: float
 
@@ -140,23 +141,27 @@ class _Belief(NamedTuple):
 class _Record(NamedTuple):
     t_fold_s: float
     capture_time_s: float
-    z: FloatArray  # (6,)
+    z: tuple[float, ...]  # (6) coordinates
 
 
 _BLOCK_DOF = 3.0
+_IDENTITY: Mat3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 class TargetFilter:
-    """Constant-velocity hole filter with latency compensation (see the module docstring)."""
+    """Constant-velocity hole filter with latency compensation (see the module docstring).
+
+    The six axes are independent scalar filters, so the state is kept in Python floats (a
+    NumPy call per 6-vector costs more than the arithmetic); :meth:`predict` returns arrays,
+    :meth:`predict_floats` the same numbers as floats for the controller's hot path.
+    """
 
     def __init__(self, config: TargetFilterConfig | None = None) -> None:
         self.config = config if config is not None else TargetFilterConfig()
         c = self.config
-        self._q = np.array([c.accel_psd_m2_s3] * 3 + [c.ang_accel_psd_rad2_s3] * 3)
-        self._r = np.array([c.position_noise_std_m**2] * 3 + [c.rotation_noise_std_rad**2] * 3)
-        self._v0_var = np.array(
-            [c.initial_speed_std_m_s**2] * 3 + [c.initial_ang_speed_std_rad_s**2] * 3
-        )
+        self._q = (c.accel_psd_m2_s3,) * 3 + (c.ang_accel_psd_rad2_s3,) * 3
+        self._r = (c.position_noise_std_m**2,) * 3 + (c.rotation_noise_std_rad**2,) * 3
+        self._v0_var = (c.initial_speed_std_m_s**2,) * 3 + (c.initial_ang_speed_std_rad_s**2,) * 3
         self.n_accepted = self.n_rejected = self.n_stale = self.n_out_of_order = self.n_lost = 0
         self.reset()
 
@@ -164,8 +169,10 @@ class TargetFilter:
         """Forget the target (keeps the counters)."""
         self._belief: _Belief | None = None
         self._twist_of: _Belief | None = None
+        self._twist_f: tuple[float, ...] = (0.0,) * 6
+        self._twist_array_of: _Belief | None = None
         self._twist = np.zeros(6)
-        self._R_ref = np.eye(3)
+        self._R_ref: Mat3 = _IDENTITY
         self._records: list[_Record] = []
         self._snapshots: list[_Belief] = []  # belief after each record
         self._newest_capture_s = -math.inf
@@ -189,16 +196,18 @@ class TargetFilter:
             self._lost_flag_capture_s = max(self._lost_flag_capture_s, t_cap)
             return ObservationOutcome.LOST
         T = obs.T_base_hole
-        if not math.isfinite(sum(T.position_m.tolist()) + sum(T.rotation.ravel().tolist())):
+        position = T.position_m.tolist()
+        rotation = T.rotation.ravel().tolist()
+        if not math.isfinite(sum(position) + sum(rotation)):
             return self._count_invalid()
         t_fold = t_cap if c.compensate_latency else t_avail
         if self._belief is None:
-            self._initialise(obs.T_base_hole, t_fold, t_cap)
+            self._initialise(position, rotation, t_fold, t_cap)
             return ObservationOutcome.INITIALISED
-        z = self._coordinates(obs.T_base_hole)
+        z = self._coordinates(position, rotation)
         if t_fold >= self._belief.t_s:
             belief, accepted = self._fold(self._belief, t_fold, z)
-            return self._commit(belief, accepted, _Record(t_fold, t_cap, z), obs.T_base_hole)
+            return self._commit(belief, accepted, _Record(t_fold, t_cap, z), position, rotation)
         return self._fold_out_of_order(_Record(t_fold, t_cap, z))
 
     def predict(self, t_s: float) -> TargetPrediction:
@@ -207,17 +216,32 @@ class TargetFilter:
         Raises:
             RuntimeError: if no estimate has been accepted yet.
         """
+        position, rotation, twist = self.predict_floats(t_s)
+        if self._twist_array_of is not self._belief:
+            array = np.array(twist)
+            array.setflags(write=False)
+            self._twist, self._twist_array_of = array, self._belief
+        return TargetPrediction(np.array(position), np.array(rotation).reshape(3, 3), self._twist)
+
+    def predict_floats(self, t_s: float) -> tuple[Vec3, Mat3, tuple[float, ...]]:
+        """:meth:`predict` as Python floats: position (3) [m], R_base_hole (nine entries,
+        row-major), twist (6) [m/s, rad/s].
+
+        Raises:
+            RuntimeError: if no estimate has been accepted yet.
+        """
         b = self._belief
         if b is None:
             raise RuntimeError("TargetFilter.predict: no estimate accepted yet")
         if self._twist_of is not b:  # the twist changes only when an estimate is folded in
-            twist = np.empty(6)
-            twist[:3] = b.v[:3]
-            twist[3:] = self._R_ref.dot(b.v[3:])
-            twist.setflags(write=False)
-            self._twist, self._twist_of = twist, b
-        x = b.x + b.v * (t_s - b.t_s)
-        return TargetPrediction(x[:3], self._R_ref.dot(exp_so3(x[3:])), self._twist)
+            v0, v1, v2, v3, v4, v5 = b.v
+            self._twist_f = (v0, v1, v2, *mat_vec(self._R_ref, v3, v4, v5))
+            self._twist_of = b
+        dt = t_s - b.t_s
+        x0, x1, x2, x3, x4, x5 = b.x
+        v0, v1, v2, v3, v4, v5 = b.v
+        R = mat_mul(self._R_ref, exp3(x3 + v3 * dt, x4 + v4 * dt, x5 + v5 * dt))
+        return (x0 + v0 * dt, x1 + v1 * dt, x2 + v2 * dt), R, self._twist_f
 
     def position_variance(self, t_s: float) -> FloatArray:
         """(3,) predicted variance of the hole position per base axis at ``t_s`` [m^2]."""
@@ -225,8 +249,10 @@ class TargetFilter:
         if b is None:
             raise RuntimeError("TargetFilter.position_variance: no estimate accepted yet")
         dt = t_s - b.t_s
-        P00: FloatArray = b.P00 + dt * (2.0 * b.P01 + dt * b.P11) + self._q * (dt**3 / 3.0)
-        return P00[:3]
+        q3 = dt**3 / 3.0
+        return np.array(
+            [b.P00[i] + dt * (2.0 * b.P01[i] + dt * b.P11[i]) + self._q[i] * q3 for i in range(3)]
+        )
 
     def health(self, now_s: float) -> TrackingHealth:
         """Tracking health at ``now_s``."""
@@ -235,15 +261,15 @@ class TargetFilter:
         flagged = self._lost_flag_capture_s >= self._newest_capture_s
         lost = b is None or flagged or age > self.config.lost_timeout_s
         return TrackingHealth(
-            initialised=b is not None,
-            lost=lost,
-            age_s=age,
-            nis_ema=b.nis_ema if b is not None else math.inf,
-            n_accepted=self.n_accepted,
-            n_rejected=self.n_rejected,
-            n_stale=self.n_stale,
-            n_out_of_order=self.n_out_of_order,
-            n_lost=self.n_lost,
+            b is not None,
+            lost,
+            age,
+            b.nis_ema if b is not None else math.inf,
+            self.n_accepted,
+            self.n_rejected,
+            self.n_stale,
+            self.n_out_of_order,
+            self.n_lost,
         )
 
     # -- internals -------------------------------------------------------------------------
@@ -252,60 +278,81 @@ class TargetFilter:
         self.n_rejected += 1
         return ObservationOutcome.INVALID
 
-    def _coordinates(self, T: Pose) -> FloatArray:
-        return np.concatenate([T.position_m, log_so3(self._R_ref.T @ T.rotation)])
+    def _coordinates(self, position: list[float], rotation: list[float]) -> tuple[float, ...]:
+        return (*position, *log3(mat_mul_tn(self._R_ref, rotation)))
 
-    def _initialise(self, T: Pose, t_fold: float, t_cap: float) -> None:
+    def _initialise(
+        self, position: list[float], rotation: list[float], t_fold: float, t_cap: float
+    ) -> None:
         self.reset()
-        self._R_ref = T.rotation.copy()
-        z = self._coordinates(T)
-        zeros = np.zeros(6)
-        belief = _Belief(
-            t_fold, z, zeros, self._r.copy(), zeros, self._v0_var.copy(), 0, _BLOCK_DOF
-        )
+        self._R_ref = tuple(rotation)
+        z = self._coordinates(position, rotation)
+        zeros = (0.0,) * 6
+        belief = _Belief(t_fold, z, zeros, self._r, zeros, self._v0_var, 0, _BLOCK_DOF)
         self._belief = belief
         self._records = [_Record(t_fold, t_cap, z)]
         self._snapshots = [belief]
         self._newest_capture_s = t_cap
         self.n_accepted += 1
 
-    def _fold(self, b: _Belief, t_fold: float, z: FloatArray) -> tuple[_Belief, bool]:
+    def _fold(self, b: _Belief, t_fold: float, z: tuple[float, ...]) -> tuple[_Belief, bool]:
         """Predict to t_fold, gate, update. Returns the new belief and whether z was used."""
         dt = t_fold - b.t_s
-        q = self._q
-        x = b.x + b.v * dt
-        P00 = b.P00 + dt * (2.0 * b.P01 + dt * b.P11) + q * (dt**3 / 3.0)
-        P01 = b.P01 + dt * b.P11 + q * (dt**2 / 2.0)
-        P11 = b.P11 + q * dt
-        S = P00 + self._r
-        innov = z - x
-        d2 = (innov * innov / S).tolist()
-        d2_pos, d2_rot = d2[0] + d2[1] + d2[2], d2[3] + d2[4] + d2[5]
+        q3, q2 = dt**3 / 3.0, dt**2 / 2.0
+        x, P00, P01, P11, innov, S = [], [], [], [], [], []
+        d2 = [0.0, 0.0]  # position, rotation block
+        for i, (xi, vi, p00, p01, p11, qi, ri, zi) in enumerate(
+            zip(b.x, b.v, b.P00, b.P01, b.P11, self._q, self._r, z, strict=True)
+        ):
+            xi += vi * dt
+            p00 = p00 + dt * (2.0 * p01 + dt * p11) + qi * q3
+            p01 = p01 + dt * p11 + qi * q2
+            si = p00 + ri
+            e = zi - xi
+            d2[i // 3] += e * e / si
+            x.append(xi)
+            P00.append(p00)
+            P01.append(p01)
+            P11.append(p11 + qi * dt)
+            innov.append(e)
+            S.append(si)
+        d2_pos, d2_rot = d2
         if d2_pos > self.config.gate_chi2 or d2_rot > self.config.gate_chi2:
-            return _Belief(t_fold, x, b.v, P00, P01, P11, b.rejections + 1, b.nis_ema), False
-        K0, K1 = P00 / S, P01 / S
+            P = tuple(P00), tuple(P01), tuple(P11)
+            return _Belief(t_fold, tuple(x), b.v, *P, b.rejections + 1, b.nis_ema), False
+        x_new, v_new, P00_new, P01_new, P11_new = [], [], [], [], []
+        for xi, vi, p00, p01, p11, e, si in zip(x, b.v, P00, P01, P11, innov, S, strict=True):
+            k0, k1 = p00 / si, p01 / si
+            x_new.append(xi + k0 * e)
+            v_new.append(vi + k1 * e)
+            P00_new.append(p00 * (1.0 - k0))
+            P01_new.append(p01 * (1.0 - k0))
+            P11_new.append(p11 - k1 * p01)
         alpha = self.config.nis_ema_alpha
-        return (
-            _Belief(
-                t_fold,
-                x + K0 * innov,
-                b.v + K1 * innov,
-                P00 * (1.0 - K0),
-                P01 * (1.0 - K0),
-                P11 - K1 * P01,
-                0,
-                (1.0 - alpha) * b.nis_ema + alpha * d2_pos,
-            ),
-            True,
+        belief = _Belief(
+            t_fold,
+            tuple(x_new),
+            tuple(v_new),
+            tuple(P00_new),
+            tuple(P01_new),
+            tuple(P11_new),
+            0,
+            (1.0 - alpha) * b.nis_ema + alpha * d2_pos,
         )
+        return belief, True
 
     def _commit(
-        self, belief: _Belief, accepted: bool, record: _Record, T: Pose
+        self,
+        belief: _Belief,
+        accepted: bool,
+        record: _Record,
+        position: list[float],
+        rotation: list[float],
     ) -> ObservationOutcome:
         if not accepted:
             self.n_rejected += 1
             if belief.rejections >= self.config.max_consecutive_rejections:
-                self._initialise(T, record.t_fold_s, record.capture_time_s)
+                self._initialise(position, rotation, record.t_fold_s, record.capture_time_s)
                 return ObservationOutcome.INITIALISED
             # The belief is not moved forward in time by a rejected estimate: a later
             # out-of-order arrival must still be able to fold in before it.
