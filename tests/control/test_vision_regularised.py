@@ -6,10 +6,14 @@ import numpy as np
 import pytest
 
 from vfal.control.config import AdaptiveLambdaConfig
+from vfal.control.lml import LinearForceModel
 from vfal.control.vision_regularised import (
+    ControlSolver,
     adaptive_lambda,
     expected_force,
+    expected_force_z,
     shape_step,
+    shape_step_floats,
     solve_control,
 )
 
@@ -100,3 +104,70 @@ def test_adaptive_lambda_follows_the_papers_rule() -> None:
     assert fast_unpredictable < 0.2 * fast_predictable
     assert fast_stale < 0.2 * fast_predictable
     assert all(0.01 <= x <= 1.0 for x in (fast_predictable, fast_unpredictable, fast_stale))
+
+
+def _lstsq_u(G, p, F, fz, p_t, lam, ridge):  # type: ignore[no-untyped-def]
+    Gu = G[:, 12:18]
+    c = G[:, :6] @ p + G[:, 6:12] @ F + G[:, 18]
+    F_exp = np.zeros(6)
+    F_exp[2] = fz
+    w = np.sqrt(lam + ridge)
+    A = np.vstack([Gu, w * np.eye(6)])
+    b = np.concatenate([F_exp - c, (lam / w) * (p_t - p)])
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("lam", [1e-3, 0.1, 10.0])
+def test_control_solver_direct_and_cached_equal_lstsq(seed: int, lam: float) -> None:
+    rng = np.random.default_rng(seed)
+    model = LinearForceModel(G0=rng.normal(size=(6, 19)))
+    solver = ControlSolver(model)
+    p, F, p_t = (rng.normal(size=6) for _ in range(3))
+    fz = float(rng.normal())
+    ref = _lstsq_u(model.G, p, F, fz, p_t, lam, 1e-8)
+    direct = solver.solve(p.tolist(), F.tolist(), fz, p_t.tolist(), lam, 1e-8)
+    cached = solver.solve(p.tolist(), F.tolist(), fz, p_t.tolist(), lam, 1e-8)
+    assert solver._L is not None  # the second call with the same model and lambda used L
+    # Both are the normal equations of the stacked problem, assembled differently (T = G_u' G,
+    # or the precomputed L = M^-1 [...] applied to x); on a condition number < 1e4 they agree
+    # with QR/SVD to ~1e-12: 1e-9 as in test_solve_equals_lstsq_minimiser_and_gradient_vanishes.
+    np.testing.assert_allclose(direct, ref, rtol=0.0, atol=1e-9)
+    np.testing.assert_allclose(cached, ref, rtol=0.0, atol=1e-9)
+
+
+def test_control_solver_cache_is_invalidated_when_lambda_ridge_or_model_change() -> None:
+    rng = np.random.default_rng(11)
+    model = LinearForceModel(G0=rng.normal(size=(6, 19)))
+    solver = ControlSolver(model)
+    p, F, p_t = (rng.normal(size=6) for _ in range(3))
+    args = (p.tolist(), F.tolist(), -3.0, p_t.tolist())
+
+    def check(lam: float, ridge: float) -> None:
+        for _ in range(3):  # direct, then the cached form twice
+            u = solver.solve(*args, lam, ridge)
+            # Tolerance as in test_control_solver_direct_and_cached_equal_lstsq.
+            np.testing.assert_allclose(
+                u, _lstsq_u(model.G, p, F, -3.0, p_t, lam, ridge), rtol=0.0, atol=1e-9
+            )
+
+    check(0.1, 1e-8)
+    check(1.0, 1e-8)  # lambda changed
+    check(1.0, 1e-3)  # ridge changed
+    model.update(rng.normal(size=19), rng.normal(size=6))  # a learning step
+    check(1.0, 1e-3)
+    model.G = rng.normal(size=(6, 19))  # an assignment
+    check(1.0, 1e-3)
+    model.reset()
+    check(1.0, 1e-3)
+
+
+def test_float_forms_equal_the_array_forms() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        u = rng.normal(size=6) * rng.choice([0.01, 1.0, 10.0])
+        args = (float(rng.normal()) * 0.1, 0.04, 0.5, 0.1)
+        # The array form is the float form: bit-identical.
+        assert np.array_equal(shape_step(u, *args), shape_step_floats(u.tolist(), *args))
+    F = np.array([0.0, 0.0, -29.5, 0.0, 0.0, 0.0])
+    assert expected_force(F, 1.0, -30.0)[2] == expected_force_z(-29.5, 1.0, -30.0) == -30.0

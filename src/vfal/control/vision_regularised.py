@@ -19,28 +19,48 @@ non-positive answer holds the depth relative to the hole. The prior alone asks f
 ``delta / k0`` = 1 mm per 8 ms cycle (125 mm/s), so the paper's capped z speed is what sets the
 pace. Lateral and rotational parts are clamped by norm, which keeps their direction (never
 flips a sign).
+
+Hot path (:class:`ControlSolver`, used by the controller): the same closed form on Python
+floats. While G, lambda and the ridge stay the same (G fixed at the prior, or between learning
+updates) the solve is linear in ``x = [p, F, 1, F_exp_z, p_target - p]``, so it is cached as one
+(6, 20) matrix ``L`` with ``u = L x``:
+
+    K = (G_u' G_u + (lambda + ridge) I)^-1 [G_u' | lambda I] = [K_F | K_p]
+    L = [-K_F [G_p | G_F | g] | K_F[:, z] | K_p]
+
+and recomputed whenever the model's ``version``, lambda or the ridge changes. A G that changes
+every cycle (LML on) takes the direct solve above instead of building ``L`` for one use.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
 from vfal.control.config import AdaptiveLambdaConfig
+from vfal.control.lml import BIAS, CONTROL, LinearForceModel
 
 FloatArray = NDArray[np.float64]
 
 _EYE6 = np.eye(6)
 _ZERO_U_ONE = np.array([0.0] * 6 + [1.0])
+_ZERO_U_ONE_F = [0.0] * 6 + [1.0]
+_P_F_BIAS = [*range(12), BIAS]
+
+
+def expected_force_z(F_prev_z: float, delta_n: float, f_max_n: float) -> float:
+    """Eq. 1 along z [N]: one ``delta`` deeper than now, until ``F_max`` (negative)."""
+    return max(F_prev_z - delta_n, f_max_n)
 
 
 def expected_force(F_prev: FloatArray, delta_n: float, f_max_n: float) -> FloatArray:
     """Eq. 1: the wrench (6,) [N | N m] the next cycle should reach."""
     out = np.zeros(6)
-    out[2] = max(float(F_prev[2]) - delta_n, f_max_n)
+    out[2] = expected_force_z(float(F_prev[2]), delta_n, f_max_n)
     return out
 
 
@@ -69,12 +89,101 @@ def solve_control(
     M = Gu.T.dot(Gu)
     M += (lambda_reg + ridge) * _EYE6
     rhs = Gu.T.dot(F_expected - c) + lambda_reg * (p_target - p_prev)
-    # M is symmetric positive definite (lambda + ridge > 0): Cholesky through LAPACK directly,
-    # ~5x cheaper than np.linalg.solve's wrapper at this size.
-    _, u, info = _dposv(M, rhs)
+    return _spd_solve(M, rhs)  # M is symmetric positive definite when lambda + ridge > 0
+
+
+def _spd_solve(M: FloatArray, rhs: FloatArray) -> FloatArray:
+    """M x = rhs for a symmetric positive definite M (Cholesky through LAPACK directly, ~5x
+    cheaper than np.linalg.solve's wrapper at this size); lstsq if M is not numerically PD."""
+    _, x, info = _dposv(M, rhs)
     if info != 0:
-        u = np.linalg.lstsq(M, rhs, rcond=None)[0]
-    return np.asarray(u, dtype=np.float64)
+        x = np.linalg.lstsq(M, rhs, rcond=None)[0]
+    out: FloatArray = x
+    return out
+
+
+class ControlSolver:
+    """Eq. 2 for the controller's hot path: Python floats in and out, the solve cached as one
+    matrix while the model, lambda and the ridge are unchanged (module docstring).
+
+    Args:
+        model: The contact model whose ``G`` (and ``version``) the solve reads.
+    """
+
+    def __init__(self, model: LinearForceModel) -> None:
+        self.model = model
+        self._key: tuple[int, float, float] | None = None
+        self._L: FloatArray | None = None
+        self._mu, self._mu_eye = 0.0, 0.0 * _EYE6  # (lambda + ridge) I of the direct solve
+        # Views of the model's G, which lives in one buffer for the model's lifetime.
+        G = model.G
+        self._G, self._Gu_T, self._g_z = G, G[:, CONTROL].T, G[2, CONTROL]
+
+    def solve(
+        self,
+        p_prev: Sequence[float],
+        F_prev: Sequence[float],
+        F_expected_z: float,
+        p_target: Sequence[float],
+        lambda_reg: float,
+        ridge: float = 0.0,
+    ) -> list[float]:
+        """The control u (6) [mm | deg] of eq. 2 with eq. 1's expected force (zero but in z).
+
+        Args:
+            p_prev: (6) current pose [mm | deg].
+            F_prev: (6) current wrench [N | N m].
+            F_expected_z: z entry of eq. 1 [N] (the others are zero).
+            p_target: (6) predicted target pose at execution time [mm | deg].
+            lambda_reg: lambda >= 0 [N^2/mm^2].
+            ridge: Added to the diagonal [N^2/mm^2] (numerical, keeps lambda = 0 solvable).
+        """
+        key = (self.model.version, lambda_reg, ridge)
+        if key != self._key:
+            # A new G: solve directly; the cached form pays off only from its second use.
+            self._key, self._L = key, None
+            return self._direct(p_prev, F_prev, F_expected_z, p_target, lambda_reg, ridge)
+        L = self._L if self._L is not None else self._factor(lambda_reg, ridge)
+        x = [*p_prev, *F_prev, 1.0, F_expected_z]
+        x += [t - p for t, p in zip(p_target, p_prev, strict=True)]
+        u: list[float] = L.dot(np.array(x)).tolist()
+        return u
+
+    def _direct(
+        self,
+        p_prev: Sequence[float],
+        F_prev: Sequence[float],
+        F_expected_z: float,
+        p_target: Sequence[float],
+        lambda_reg: float,
+        ridge: float,
+    ) -> list[float]:
+        # One product gives both halves of the normal equations: T = G_u' G holds G_u' G_u and
+        # G_u' c = T [p, F, 0, 1]; G_u' F_exp is F_exp_z times row z of G_u.
+        T = self._Gu_T.dot(self._G)
+        q = T.dot(np.array([*p_prev, *F_prev, *_ZERO_U_ONE_F])).tolist()
+        g_z = self._g_z.tolist()
+        rhs = [
+            F_expected_z * g - qi + lambda_reg * (t - p)
+            for g, qi, t, p in zip(g_z, q, p_target, p_prev, strict=True)
+        ]
+        mu = lambda_reg + ridge
+        if mu != self._mu:
+            self._mu, self._mu_eye = mu, mu * _EYE6
+        u: list[float] = _spd_solve(T[:, CONTROL] + self._mu_eye, np.array(rhs)).tolist()
+        return u
+
+    def _factor(self, lambda_reg: float, ridge: float) -> FloatArray:
+        G = self.model.G
+        Gu = G[:, CONTROL]
+        M = Gu.T.dot(Gu) + (lambda_reg + ridge) * _EYE6
+        K = _spd_solve(M, np.hstack((Gu.T, lambda_reg * _EYE6)))
+        L = np.empty((6, 20))
+        L[:, :13] = -K[:, :6].dot(G[:, _P_F_BIAS])
+        L[:, 13] = K[:, 2]
+        L[:, 14:] = K[:, 6:]
+        self._L = L
+        return L
 
 
 def shape_step(
@@ -93,16 +202,31 @@ def shape_step(
         max_lateral_mm: Norm bound of (u_x, u_y) [mm].
         max_rotation_deg: Norm bound of the rotation part [deg]; 0 freezes the orientation.
     """
-    ux, uy, uz, rx, ry, rz = u.tolist()
-    out = u.copy()
-    out[2] = target_dz_mm + (insert_step_mm if uz - target_dz_mm > 0.0 else 0.0)
+    return np.array(
+        shape_step_floats(
+            u.tolist(), target_dz_mm, insert_step_mm, max_lateral_mm, max_rotation_deg
+        )
+    )
+
+
+def shape_step_floats(
+    u: Sequence[float],
+    target_dz_mm: float,
+    insert_step_mm: float,
+    max_lateral_mm: float,
+    max_rotation_deg: float,
+) -> list[float]:
+    """:func:`shape_step` on Python floats (the controller's hot path)."""
+    ux, uy, uz, rx, ry, rz = u
+    out_z = target_dz_mm + (insert_step_mm if uz - target_dz_mm > 0.0 else 0.0)
     lat = math.hypot(ux, uy)
     if lat > max_lateral_mm:
-        out[0:2] *= max_lateral_mm / lat
+        ux, uy = ux * (max_lateral_mm / lat), uy * (max_lateral_mm / lat)
     rot = math.sqrt(rx * rx + ry * ry + rz * rz)
     if rot > max_rotation_deg:
-        out[3:6] *= max_rotation_deg / rot
-    return out
+        k = max_rotation_deg / rot
+        rx, ry, rz = rx * k, ry * k, rz * k
+    return [ux, uy, out_z, rx, ry, rz]
 
 
 def adaptive_lambda(
