@@ -37,6 +37,16 @@ class Pose:
     rotation: FloatArray
 
     def __post_init__(self) -> None:
+        p, r = self.position_m, self.rotation
+        if (
+            type(p) is np.ndarray
+            and type(r) is np.ndarray
+            and p.dtype == np.float64
+            and r.dtype == np.float64
+            and p.shape == (3,)
+            and r.shape == (3, 3)
+        ):
+            return  # already in shape: the controller's and the simulator's per-cycle path
         p = _as_vec(self.position_m, 3, "position_m")
         r = np.asarray(self.rotation, dtype=np.float64)
         if r.shape != (3, 3):
