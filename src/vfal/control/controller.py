@@ -26,6 +26,12 @@ pose it was already asked to reach; following a moving hole blind for even a few
 be worse than a 0.08 mm lag per missed cycle), flags FAULT_POSE / FAULT_WRENCH, does not advance
 the stage machine, and discards the learning pair that spans the fault. The first good cycle
 continues where it left off and reports FAULT_CLEARED. Mis-shaped inputs raise ValueError.
+
+Speed: the contact stage runs every 8 ms, and on this 6 x 19 problem each NumPy call costs more
+than the arithmetic it does, so the cycle works on Python floats (3-vectors, rotations as nine
+row-major entries, :mod:`vfal.control.so3`) and calls NumPy only for the 19-dimensional model
+update, the solve and the output arrays; the held state between cycles (last command, task frame,
+learning anchor, low-passed twist) is floats too. benchmarks/control_step.py times it.
 """
 
 from __future__ import annotations
@@ -42,7 +48,16 @@ from vfal.control.approach_tracker import ApproachTracker, PoseTarget, rate_limi
 from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
 from vfal.control.lml import LinearForceModel
-from vfal.control.so3 import exp_so3, log_so3
+from vfal.control.so3 import (
+    Mat3,
+    exp3,
+    log3,
+    mat_mul,
+    mat_mul_nt,
+    mat_mul_tn,
+    mat_t_vec,
+    mat_vec,
+)
 from vfal.control.stages import Event, Stage, StageInputs, StageMachine
 from vfal.control.target_filter import (
     ObservationOutcome,
@@ -52,10 +67,10 @@ from vfal.control.target_filter import (
     TrackingHealth,
 )
 from vfal.control.vision_regularised import (
+    ControlSolver,
     adaptive_lambda,
-    expected_force,
-    shape_step,
-    solve_control,
+    expected_force_z,
+    shape_step_floats,
 )
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
@@ -66,9 +81,22 @@ _M_TO_MM = 1000.0
 _RAD_TO_DEG = 180.0 / math.pi
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
+_ZERO6_F = (0.0,) * 6
 _Z = np.array([0.0, 0.0, 1.0])
-_ONE = np.ones(1)
 _HELD_STAGES = (Stage.WAIT_TARGET, Stage.COMPLETE, Stage.DONE, Stage.FAILED)
+_CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
+
+
+class _Held(NamedTuple):
+    """The last command, held between cycles as Python floats (base frame)."""
+
+    position_m: Sequence[float]  # (3) [m]
+    rotation: Mat3  # R_base_tool, row-major
+    twist: Sequence[float]  # (6) [m/s, rad/s]
+
+
+def _floats(cmd: PoseTarget) -> _Held:
+    return _Held(cmd.position_m.tolist(), tuple(cmd.rotation.ravel().tolist()), cmd.twist.tolist())
 
 
 class StepInfo(NamedTuple):
@@ -125,6 +153,7 @@ class VFALController:
         c = self.config
         self.filter = TargetFilter(c.target_filter)
         self.model = LinearForceModel(config=c.lml)
+        self.solver = ControlSolver(self.model)
         self.fins = FinPeakDetector(c.fin_peaks)
         self.tracker = ApproachTracker(c.tracker)
         self.stages = StageMachine(
@@ -162,21 +191,28 @@ class VFALController:
         self.model.reset()
         self.fins.reset()
         self.stages.reset()
-        self._last: PoseTarget | None = None
+        self._last: _Held | None = None
         self._faulted = False
         self._aligned = False
         self._h_m = 0.0  # descent: height above entry; lift/retreat: progress
         self._motion_origin: Pose | None = None  # start pose of a lift / retreat
         self._hole_at_lift: Pose | None = None
+        # Task frame N (set at contact): arrays for the logs, floats for the cycle.
         self._N_R = np.eye(3)
         self._N_t = np.zeros(3)
-        self._N_RT = np.eye(3)
-        self._v_pre = _ZERO6
-        self._anchor: tuple[FloatArray, FloatArray, float, FloatArray] | None = None  # (p, F, t, v)
-        self._u_accum = np.zeros(6)
-        self._held_wrench: FloatArray | None = None
-        self._twist_f = np.zeros(6)  # low-passed terminal twist actually commanded
-        self._twist_fb = _ZERO6  # contact stage: the control's velocity term, not low-passed
+        self._N_Rf: Mat3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        self._N_tf: Sequence[float] = (0.0, 0.0, 0.0)
+        self._v_pre: Sequence[float] = _ZERO6_F
+        # Learning anchor (p, F, t, v), all in N: the state the next wrench is paired with.
+        self._anchor: tuple[list[float], list[float], float, list[float]] | None = None
+        self._u_accum: list[float] = [0.0] * 6
+        self._held_wrench: list[float] | None = None
+        self._twist_f: list[float] = [0.0] * 6  # low-passed terminal twist actually commanded
+        self._twist_fb: Sequence[float] = _ZERO6_F  # contact: the control's velocity term
+        self._v_ref_of: Sequence[float] | None = None  # cache of _reference_in_N
+        self._v_ref_N: Mat3 | None = None
+        self._v_ref_n: list[float] = [0.0] * 6
+        self._v_ref_dz_mm = 0.0
 
     # -- the cycle ----------------------------------------------------------------------------
 
@@ -208,26 +244,26 @@ class VFALController:
                 new_vision = True
 
         # One cheap test on the whole cycle's input (a sum is finite iff every term is, barring
-        # overflow, which is bad data too); the per-input tests run only when it fails.
-        finite = wrench is not None and math.isfinite(
-            sum(T_tool.position_m.tolist())
-            + sum(T_tool.rotation.ravel().tolist())
-            + sum(twist.tolist())
-            + sum(wrench.wrench_tool.tolist())
+        # overflow, which is bad data too); the per-input tests run only when it fails. The
+        # floats are the cycle's working copy of the input.
+        tool_p = T_tool.position_m.tolist()
+        tool_R = T_tool.rotation.ravel().tolist()
+        F_tool = wrench.wrench_tool.tolist() if wrench is not None else None
+        finite = F_tool is not None and math.isfinite(
+            sum(tool_p) + sum(tool_R) + sum(twist.tolist()) + sum(F_tool)
         )
         if not finite:
             pose_ok = T_tool.is_finite() and bool(np.isfinite(twist).all())
             wrench_ok = wrench is not None and bool(np.isfinite(wrench.wrench_tool).all())
             if not (pose_ok and wrench_ok):
                 return self._hold_on_fault(now_s, T_tool, pose_ok, wrench_ok, events)
-        assert wrench is not None
+        assert F_tool is not None
         if self._faulted:
             self._faulted = False
             events.append(Event.FAULT_CLEARED)
         if self._last is None:
-            self._last = PoseTarget(T_tool.position_m, T_tool.rotation, _ZERO6)
+            self._last = _Held(tool_p, tuple(tool_R), _ZERO6_F)
 
-        F_tool = wrench.wrench_tool
         m = self.config.method
         if m.force_at_vision_rate:
             if new_vision or self._held_wrench is None:
@@ -238,21 +274,21 @@ class VFALController:
         health = self.filter.health(now_s)
         stage = self.stages.stage
         jam = False
-        if stage in (Stage.CONTACT, Stage.INSERT) and fresh_force:
-            fin = self.fins.update(-float(F_tool[2].item()))
+        if stage in _CONTACT_STAGES and fresh_force:
+            fin = self.fins.update(-F_tool[2])
             if fin is FinEvent.PEAK:
                 events.append(Event.FIN_PEAK)
             jam = fin is FinEvent.JAM and m.jam_recovery
         ins = self.config.insertion
-        fx, fy, fz = F_tool[:3].tolist()
-        inputs = StageInputs(
-            tracking_ok=not health.lost,
-            aligned=self._aligned,
-            contact=math.sqrt(fx * fx + fy * fy + fz * fz) > ins.contact_threshold_n,
-            complete=fz <= ins.f_max_n,
-            jam=jam,
-            motion_done=self._motion_done(stage),
-            vision_in_contact=self._uses_vision_in_contact,
+        fx, fy, fz = F_tool[0], F_tool[1], F_tool[2]
+        inputs = StageInputs(  # positional: keywords cost a microsecond here
+            not health.lost,  # tracking_ok
+            self._aligned,  # aligned
+            math.sqrt(fx * fx + fy * fy + fz * fz) > ins.contact_threshold_n,  # contact
+            fz <= ins.f_max_n,  # complete
+            jam,  # jam
+            self._motion_done(stage),  # motion_done
+            self._uses_vision_in_contact,  # vision_in_contact
         )
         new_stage, transition_events = self.stages.step(inputs)
         events.extend(transition_events)
@@ -260,41 +296,44 @@ class VFALController:
             self._enter(new_stage, now_s, T_tool)
 
         lam, u = math.nan, None
-        c_dt = self.config.control_period_s
+        last = self._last
         if new_stage in _HELD_STAGES:
-            cmd = PoseTarget(self._last.position_m, self._last.rotation, _ZERO6)
+            cmd = _Held(last.position_m, last.rotation, _ZERO6_F)
         elif new_stage in (Stage.APPROACH, Stage.DESCEND):
-            cmd = self._approach(new_stage, now_s, T_tool)
-        elif new_stage in (Stage.CONTACT, Stage.INSERT):
+            cmd = _floats(self._approach(new_stage, now_s, T_tool))
+        elif new_stage in _CONTACT_STAGES:
             if m.contact_policy is ContactPolicy.VISION:
-                cmd = self._vision_insert(now_s, T_tool)
+                cmd = _floats(self._vision_insert(now_s, T_tool))
             elif m.decide_on_vision and not new_vision and new_stage is Stage.INSERT:
                 # Blocked on the estimator: the robot goes on executing the last command, its
                 # pose carried along by its terminal velocity (docs/control.md, methods).
-                last = self._last
-                cmd = PoseTarget(
-                    last.position_m + last.twist[:3] * c_dt,
-                    exp_so3(last.twist[3:] * c_dt) @ last.rotation,
+                c_dt = self.config.control_period_s
+                (px, py, pz), (vx, vy, vz, wx, wy, wz) = last.position_m, last.twist
+                cmd = _Held(
+                    (px + vx * c_dt, py + vy * c_dt, pz + vz * c_dt),
+                    mat_mul(exp3(wx * c_dt, wy * c_dt, wz * c_dt), last.rotation),
                     last.twist,
                 )
             else:
-                cmd, lam, u = self._force_insert(now_s, T_tool, F_tool, fresh_force, health)
+                cmd, lam, u = self._force_insert(now_s, tool_p, tool_R, F_tool, fresh_force, health)
         else:
-            cmd = self._lift_or_retreat(new_stage, now_s)
+            cmd = _floats(self._lift_or_retreat(new_stage, now_s))
         twist_out = self._smooth_twist(cmd.twist)
-        if new_stage in (Stage.CONTACT, Stage.INSERT):
-            twist_out = twist_out + self._twist_fb
-        self._twist_fb = _ZERO6
-        cmd = PoseTarget(cmd.position_m, cmd.rotation, twist_out)
-        self._last = cmd
+        if new_stage in _CONTACT_STAGES:
+            t0, t1, t2, t3, t4, t5 = twist_out
+            b0, b1, b2, b3, b4, b5 = self._twist_fb
+            twist_out = [t0 + b0, t1 + b1, t2 + b2, t3 + b3, t4 + b4, t5 + b5]
+        self._twist_fb = _ZERO6_F
+        self._last = _Held(cmd.position_m, cmd.rotation, twist_out)
+        pose = np.array([*cmd.position_m, *cmd.rotation])  # one allocation for the pose
         return ControlCommand(
-            Pose(cmd.position_m, cmd.rotation),
-            cmd.twist.copy(),  # the caller's own: the smoothed twist is held state
+            Pose(pose[:3], pose[3:].reshape(3, 3)),
+            np.array(twist_out),
             new_stage,
             frozenset(events),
             StepInfo(
                 lam,
-                u,
+                None if u is None else np.array(u),
                 self.fins.peak_count,
                 self.stages.retries,
                 self.stages.retreats,
@@ -303,17 +342,34 @@ class VFALController:
             ),
         )
 
-    def _smooth_twist(self, twist: FloatArray) -> FloatArray:
+    def _smooth_twist(self, twist: Sequence[float]) -> list[float]:
         """First-order low-pass of the commanded terminal twist (docs/control.md, "Command
         shaping"): the cell's limit stage answers steps of the terminal velocity with
         millimetre reference excursions; a held zero twist stays zero."""
         tau = self.config.terminal_velocity_smoothing_s
         if tau <= 0.0:
-            self._twist_f = np.array(twist, dtype=np.float64)
+            self._twist_f = list(twist)
         else:
             a = min(1.0, self.config.control_period_s / tau)
-            self._twist_f = self._twist_f + a * (twist - self._twist_f)
+            f0, f1, f2, f3, f4, f5 = self._twist_f
+            t0, t1, t2, t3, t4, t5 = twist
+            self._twist_f = [
+                f0 + a * (t0 - f0),
+                f1 + a * (t1 - f1),
+                f2 + a * (t2 - f2),
+                f3 + a * (t3 - f3),
+                f4 + a * (t4 - f4),
+                f5 + a * (t5 - f5),
+            ]
         return self._twist_f
+
+    def _last_target(self) -> PoseTarget:
+        """The last command as arrays (the approach and lift stages work on arrays)."""
+        last = self._last
+        assert last is not None
+        return PoseTarget(
+            np.array(last.position_m), np.array(last.rotation).reshape(3, 3), np.array(last.twist)
+        )
 
     # -- stages -------------------------------------------------------------------------------
 
@@ -325,20 +381,20 @@ class VFALController:
         if not wrench_ok:
             events.append(Event.FAULT_WRENCH)
         self._faulted = True
-        self._twist_f = np.zeros(6)
+        self._twist_f = [0.0] * 6
         self._anchor = None
-        self._u_accum = np.zeros(6)
+        self._u_accum = [0.0] * 6
         if self._last is None:
             if not pose_ok:
                 raise RuntimeError(
                     "VFALController.step: the first tool pose is not finite, no safe pose to hold"
                 )
-            self._last = PoseTarget(T_tool.position_m, T_tool.rotation, _ZERO6)
+            self._last = _floats(PoseTarget(T_tool.position_m, T_tool.rotation, _ZERO6))
         else:
-            self._last = PoseTarget(self._last.position_m, self._last.rotation, _ZERO6)
+            self._last = _Held(self._last.position_m, self._last.rotation, _ZERO6_F)
         health = self.filter.health(now_s)
         return ControlCommand(
-            Pose(self._last.position_m, self._last.rotation),
+            Pose(np.array(self._last.position_m), np.array(self._last.rotation).reshape(3, 3)),
             _ZERO6.copy(),
             self.stages.stage,
             frozenset(events),
@@ -362,21 +418,22 @@ class VFALController:
         elif stage is Stage.CONTACT:
             self._N_R = T_tool.rotation.copy()
             self._N_t = T_tool.position_m.copy()
-            self._N_RT = np.ascontiguousarray(self._N_R.T)
+            self._N_Rf = tuple(self._N_R.ravel().tolist())
+            self._N_tf = self._N_t.tolist()
             self.model.reset()
             self.fins.reset()
             self._anchor = None
-            self._u_accum = np.zeros(6)
+            self._u_accum = [0.0] * 6
             self._held_wrench = None
             self._v_pre = (
-                self.filter.predict(now_s + c.execution_lead_s).twist
+                self.filter.predict_floats(now_s + c.execution_lead_s)[2]
                 if self.filter.initialised
-                else _ZERO6
+                else _ZERO6_F
             )
             self._h_m = -float(self._hole_frame_depth(now_s, T_tool))
         elif stage in (Stage.LIFT, Stage.RECOVERY_LIFT, Stage.RETREAT):
-            assert self._last is not None
-            self._motion_origin = Pose(self._last.position_m, self._last.rotation)
+            last = self._last_target()
+            self._motion_origin = Pose(last.position_m, last.rotation)
             self._h_m = 0.0
             self._hole_at_lift = None
             if stage is not Stage.RETREAT and self.filter.initialised:
@@ -411,8 +468,9 @@ class VFALController:
         if stage is Stage.APPROACH:
             err = T_tool.position_m - goal
             self._aligned = float(math.sqrt(err @ err)) < c.align_tolerance_m
-        assert self._last is not None
-        return self.tracker.command(target, T_tool.position_m, T_tool.rotation, self._last, dt)
+        return self.tracker.command(
+            target, T_tool.position_m, T_tool.rotation, self._last_target(), dt
+        )
 
     def _vision_insert(self, now_s: float, T_tool: Pose) -> PoseTarget:
         """Vision-only insertion: keep tracking the hole and go deeper at the insertion speed."""
@@ -424,34 +482,41 @@ class VFALController:
         twist = pred.twist.copy()
         twist[:3] += z_hole * v
         target = PoseTarget(pred.position_m - self._h_m * z_hole, pred.rotation, twist)
-        assert self._last is not None
-        return self.tracker.command(target, T_tool.position_m, T_tool.rotation, self._last, dt)
+        return self.tracker.command(
+            target, T_tool.position_m, T_tool.rotation, self._last_target(), dt
+        )
 
     def _force_insert(
         self,
         now_s: float,
-        T_tool: Pose,
-        F_tool: FloatArray,
+        tool_p: Sequence[float],
+        tool_R: Sequence[float],
+        F_tool: Sequence[float],
         fresh_force: bool,
         health: TrackingHealth,
-    ) -> tuple[PoseTarget, float, FloatArray]:
-        """One decision of eq. 2 in the task frame N (see the module docstring)."""
+    ) -> tuple[_Held, float, list[float]]:
+        """One decision of eq. 2 in the task frame N (see the module docstring), on floats:
+        ``tool_p`` (3) [m], ``tool_R`` (nine entries, row-major) and ``F_tool`` (6) [N, N m]."""
         c = self.config
         m, ins = c.method, c.insertion
-        RN, NT, tN = self._N_R, self._N_RT, self._N_t
-        R_rel = NT.dot(T_tool.rotation)
-        p = np.concatenate(
-            (NT.dot(T_tool.position_m - tN) * _M_TO_MM, log_so3(R_rel) * _RAD_TO_DEG)
-        )
-        F = F_tool.reshape(2, 3).dot(R_rel.T).reshape(6)  # force and torque, tool -> N
+        RN, (nx, ny, nz) = self._N_Rf, self._N_tf
+        R_rel = mat_mul_tn(RN, tool_R)
+        dx, dy, dz = mat_t_vec(RN, tool_p[0] - nx, tool_p[1] - ny, tool_p[2] - nz)
+        rx, ry, rz = log3(R_rel)
+        p = [dx * _M_TO_MM, dy * _M_TO_MM, dz * _M_TO_MM, rx * _RAD_TO_DEG, ry * _RAD_TO_DEG]
+        p.append(rz * _RAD_TO_DEG)
+        # Force and torque, tool -> N.
+        F = [*mat_vec(R_rel, F_tool[0], F_tool[1], F_tool[2])]
+        F += mat_vec(R_rel, F_tool[3], F_tool[4], F_tool[5])
 
         T_dec = self._decision_period_s
         # A lost track is never extrapolated: the force-only fallbacks (v_pre, p) take over.
         pred = None
         if self._needs_prediction_in_contact and not health.lost:
-            pred = self._prediction(now_s)
+            pred = self.filter.predict_floats(now_s + c.execution_lead_s)
+        v_ref: Sequence[float]
         if m.terminal_velocity is TerminalVelocity.FILTER and pred is not None:
-            v_ref = pred.twist
+            v_ref = pred[2]
         else:
             v_ref = self._v_pre
 
@@ -462,21 +527,23 @@ class VFALController:
                     # The offset the tool really made relative to the hole's own motion
                     # (docs/control.md, "Command shaping"): the position controller executes
                     # only part of a commanded offset within a cycle.
-                    u_learn = p - p_a - v_a * (now_s - t_a)
+                    dt = now_s - t_a
+                    u_learn = [x - xa - va * dt for x, xa, va in zip(p, p_a, v_a, strict=True)]
                 else:
                     u_learn = self._u_accum
-                self.model.update_unchecked(np.concatenate([p_a, F_a, u_learn, _ONE]), F)
-            v_n = np.concatenate((NT.dot(v_ref[:3]) * _M_TO_MM, NT.dot(v_ref[3:]) * _RAD_TO_DEG))
+                pair = np.array([*p_a, *F_a, *u_learn, 1.0, *F])  # (s (19), wrench (6))
+                self.model.update_unchecked(pair[:19], pair[19:])
+        v_n, target_dz_mm = self._reference_in_N(v_ref)
+        if fresh_force:
             self._anchor = (p, F, now_s, v_n)
-            self._u_accum = np.zeros(6)
-        target_dz_mm = float(RN[:, 2].dot(v_ref[:3])) * (T_dec * _M_TO_MM)
+            self._u_accum = [0.0] * 6
+        zx, zy, zz = RN[2], RN[5], RN[8]  # N's z axis in the base frame
         if pred is not None:
-            p_t = np.concatenate(
-                (
-                    NT.dot(pred.position_m - tN) * _M_TO_MM,
-                    log_so3(NT.dot(pred.rotation)) * _RAD_TO_DEG,
-                )
-            )
+            (hx, hy, hz), R_hole, _ = pred
+            tx, ty, tz = mat_t_vec(RN, hx - nx, hy - ny, hz - nz)
+            ax, ay, az = log3(mat_mul_tn(RN, R_hole))
+            p_t = [tx * _M_TO_MM, ty * _M_TO_MM, tz * _M_TO_MM, ax * _RAD_TO_DEG, ay * _RAD_TO_DEG]
+            p_t.append(az * _RAD_TO_DEG)
         else:
             p_t = p.copy()
         # Along z the regulariser's target is the insertion progress itself, not the entry
@@ -485,22 +552,28 @@ class VFALController:
 
         lam = ins.lambda_reg
         if m.adaptive_lambda and pred is not None:
-            v = pred.twist[:3]
+            hvx, hvy, hvz = pred[2][:3]
             t_exec = now_s + c.execution_lead_s
             lam = adaptive_lambda(
                 c.adaptive_lambda,
-                math.sqrt(float(v.dot(v))),
-                float(self.filter.position_variance(t_exec).mean()),
+                math.sqrt(hvx * hvx + hvy * hvy + hvz * hvz),
+                sum(self.filter.position_variance(t_exec).tolist()) / 3.0,
                 health.nis_ema,
             )
-        F_exp = expected_force(F, ins.delta_n, ins.f_max_n)
-        u = solve_control(self.model.G, p, F, F_exp, p_t, lam, ins.solve_ridge)
-        u = shape_step(u, target_dz_mm, self._insert_step_mm, self._max_lat_mm, self._max_rot_deg)
-        self._u_accum += u
+        F_exp_z = expected_force_z(F[2], ins.delta_n, ins.f_max_n)
+        u = self.solver.solve(p, F, F_exp_z, p_t, lam, ins.solve_ridge)
+        u = shape_step_floats(
+            u, target_dz_mm, self._insert_step_mm, self._max_lat_mm, self._max_rot_deg
+        )
+        u0, u1, u2, u3, u4, u5 = u
+        a0, a1, a2, a3, a4, a5 = self._u_accum
+        self._u_accum = [a0 + u0, a1 + u1, a2 + u2, a3 + u3, a4 + u4, a5 + u5]
 
-        p_new = p + u
-        position = tN + RN.dot(p_new[:3] * (1.0 / _M_TO_MM))
-        rotation = RN.dot(exp_so3(p_new[3:] * (1.0 / _RAD_TO_DEG)))
+        # The command N * pose(p + u).
+        k_mm, k_deg = 1.0 / _M_TO_MM, 1.0 / _RAD_TO_DEG
+        qx, qy, qz = mat_vec(RN, (p[0] + u0) * k_mm, (p[1] + u1) * k_mm, (p[2] + u2) * k_mm)
+        position: Sequence[float] = (nx + qx, ny + qy, nz + qz)
+        rotation = mat_mul(RN, exp3((p[3] + u3) * k_deg, (p[4] + u4) * k_deg, (p[5] + u5) * k_deg))
         position, rotation = self._blend_contact_command(position, rotation, T_dec)
         # Terminal velocity: the target's (paper), plus the insertion speed the z step asks for
         # relative to it. A position controller with a response lag executes an offset from the
@@ -508,20 +581,42 @@ class VFALController:
         # reference it would creep (the z-speed normalisation would not hold).
         k_u = c.contact_velocity_gain_per_s
         if k_u > 0.0:
-            fb = np.zeros(6)
-            fb[:3] = RN[:, :2].dot(u[:2]) * (k_u / _M_TO_MM)
-            fb[3:] = RN.dot(u[3:]) * (k_u / _RAD_TO_DEG)
-            self._twist_fb = fb
-        twist = v_ref
-        dz_rel_mm = float(u[2]) - target_dz_mm
+            k_lat, k_rot = k_u / _M_TO_MM, k_u / _RAD_TO_DEG
+            fx, fy, fz = mat_vec(RN, u3, u4, u5)
+            self._twist_fb = (
+                (RN[0] * u0 + RN[1] * u1) * k_lat,
+                (RN[3] * u0 + RN[4] * u1) * k_lat,
+                (RN[6] * u0 + RN[7] * u1) * k_lat,
+                fx * k_rot,
+                fy * k_rot,
+                fz * k_rot,
+            )
+        twist: Sequence[float] = v_ref
+        dz_rel_mm = u2 - target_dz_mm
         if dz_rel_mm != 0.0:
-            twist = v_ref.copy()
-            twist[:3] += RN[:, 2] * (dz_rel_mm / (T_dec * _M_TO_MM))
-        return PoseTarget(position, rotation, twist), lam, u
+            v_dz = dz_rel_mm / (T_dec * _M_TO_MM)
+            twist = (v_ref[0] + zx * v_dz, v_ref[1] + zy * v_dz, v_ref[2] + zz * v_dz, *v_ref[3:])
+        return _Held(position, rotation, twist), lam, u
+
+    def _reference_in_N(self, v_ref: Sequence[float]) -> tuple[list[float], float]:
+        """The reference twist in N [mm/s | deg/s] and its z step over the decision period
+        [mm]. They change only when an estimate is folded in (or at contact), so they are
+        cached on the identity of the twist and of N."""
+        if v_ref is not self._v_ref_of or self._N_Rf is not self._v_ref_N:
+            RN = self._N_Rf
+            vx, vy, vz = mat_t_vec(RN, v_ref[0], v_ref[1], v_ref[2])
+            wx, wy, wz = mat_t_vec(RN, v_ref[3], v_ref[4], v_ref[5])
+            self._v_ref_n = [vx * _M_TO_MM, vy * _M_TO_MM, vz * _M_TO_MM]
+            self._v_ref_n += [wx * _RAD_TO_DEG, wy * _RAD_TO_DEG, wz * _RAD_TO_DEG]
+            # N's z axis is RN's third column.
+            dz = RN[2] * v_ref[0] + RN[5] * v_ref[1] + RN[8] * v_ref[2]
+            self._v_ref_dz_mm = dz * (self._decision_period_s * _M_TO_MM)
+            self._v_ref_of, self._v_ref_N = v_ref, RN
+        return self._v_ref_n, self._v_ref_dz_mm
 
     def _blend_contact_command(
-        self, position: FloatArray, rotation: FloatArray, T_dec: float
-    ) -> tuple[FloatArray, FloatArray]:
+        self, position: Sequence[float], rotation: Mat3, T_dec: float
+    ) -> tuple[Sequence[float], Mat3]:
         """Moves the command laterally (and in rotation) from the previous one, advanced by its
         terminal velocity over the decision period, toward ``measured + u`` with the time
         constant ``contact_command_smoothing_s``; along N's z it is ``measured + u`` exactly
@@ -531,12 +626,17 @@ class VFALController:
         if tau <= 0.0 or last is None:
             return position, rotation
         b = min(1.0, T_dec / tau)
-        r_prev = last.position_m + last.twist[:3] * T_dec
-        pos = r_prev + b * (position - r_prev)
+        (lx, ly, lz), lv = last.position_m, last.twist
+        rx, ry, rz = lx + lv[0] * T_dec, ly + lv[1] * T_dec, lz + lv[2] * T_dec
+        x, y, z = position
+        px, py, pz = rx + b * (x - rx), ry + b * (y - ry), rz + b * (z - rz)
         # Along the insertion axis the command stays exact: the z normalisation holds per cycle.
-        z = self._N_R[:, 2]
-        pos = pos + z * float(z.dot(position - pos))
-        rot = exp_so3(b * log_so3(rotation @ last.rotation.T)) @ last.rotation
+        RN = self._N_Rf
+        zx, zy, zz = RN[2], RN[5], RN[8]
+        along = zx * (x - px) + zy * (y - py) + zz * (z - pz)
+        pos = (px + zx * along, py + zy * along, pz + zz * along)
+        ex, ey, ez = log3(mat_mul_nt(rotation, last.rotation))
+        rot = mat_mul(exp3(b * ex, b * ey, b * ez), last.rotation)
         return pos, rot
 
     def _motion_done(self, stage: Stage) -> bool:
@@ -564,7 +664,8 @@ class VFALController:
         moving = self._h_m < height
         self._h_m = min(self._h_m + speed * dt, height)
         origin = self._motion_origin
-        assert origin is not None and self._last is not None
+        assert origin is not None
+        last = self._last_target()
         hole0 = self._hole_at_lift
         health = self.filter.health(now_s)
         twist = np.zeros(6)
@@ -590,8 +691,8 @@ class VFALController:
         position, rotation = rate_limited(
             goal.position_m,
             goal.rotation,
-            self._last.position_m,
-            self._last.rotation,
+            last.position_m,
+            last.rotation,
             tr.max_speed_m_s * dt,
             tr.max_ang_speed_rad_s * dt,
         )
