@@ -1,14 +1,28 @@
-"""Compute per control cycle of the full VFAL step, against a naive reference.
+"""Compute per control cycle of the full VFAL step, against a naive reference in the same run.
 
-Runs :class:`vfal.control.VFALController` (method ``vfal``) closed loop against a small
-deterministic load generator (a perfect robot, a hole moving at 10 mm/s seen at 20 Hz with
-75 ms latency, a sawtooth fin force that never completes), and times every ``step`` call made in
-the contact stage: LML update, target prediction, solve, shaping and stage logic. The naive
-reference is timed in the same run on the same (state, wrench) stream: the 114-state Kalman
-filter over vec(G) with its Kronecker-form measurement matrix and ``np.linalg.lstsq`` on the
-stacked least-squares problem each cycle. The naive figure covers only the model update and the
-solve (not the filter, stage logic or pose handling), so ``speedup_vs_naive`` = naive p50 / full
-step p50 understates the gain.
+The inputs come from a closed loop of :class:`vfal.control.VFALController` (method ``vfal``)
+against a small deterministic load generator (a perfect robot, a hole moving at 10 mm/s seen at
+20 Hz with 75 ms latency, a sawtooth fin force that never completes). Both sides are then fresh
+controllers fed exactly those inputs, in alternating blocks of 250 cycles (each side warm, both
+under the same machine load), and every ``step`` of the contact stage is timed (INSERT cycles
+with a solve; one in six folds a vision estimate).
+
+* **VFAL** (``p50_us``, ``p99_us``): the controller as shipped: per cycle the LML update of
+  :class:`vfal.control.LinearForceModel` (O(19^2), one stacked product and one rank-one
+  update), the target filter's prediction, the closed-form solve of eq. 2
+  (:class:`vfal.control.vision_regularised.ControlSolver`, 6 x 6 Cholesky), z normalisation
+  and clamps, command shaping, the fin-peak detector and the stage machine.
+* **naive** (``naive_p50_us``, ``naive_p99_us``): the same controller, same target
+  prediction, stage logic, pose handling and shaping, with the two pieces under test replaced
+  by their textbook forms: :class:`KroneckerKF`, a plain Kalman filter over the 114 states of
+  vec(G) (dense ``H = kron(s', I6)``, dense 114 x 114 ``P``, ``S``, ``K``, Joseph covariance
+  update), and :class:`LstsqSolve`, ``np.linalg.lstsq`` on the stacked least-squares problem
+  ``[G_u; sqrt(lambda + ridge) I] u = [F_exp - c; lambda / sqrt(lambda + ridge) (p_t - p)]``.
+  Its commands are checked against the fast side's (``max_command_diff_m``): both solve the
+  same problem, so they agree to roundoff.
+
+``speedup_vs_naive`` = naive p50 / VFAL p50. The machine's load average is printed with the
+figures: on a shared machine preemption sets the p99.
 
 Example::
 
@@ -30,45 +44,82 @@ import json
 import math
 import platform
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
 from vfal.control import Stage, TargetObservation, VFALController, method_config
+from vfal.control.lml import CONTROL, LinearForceModel
 from vfal.control.so3 import exp_so3
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
 
 DT = 0.008
 R_DOWN = exp_so3(np.array([math.pi, 0.0, 0.0]))
+N_W, N_S = 6, 19
 
 
 class KroneckerKF:
-    """The naive reference: a textbook Kalman filter over x = vec(G) (114 states)."""
+    """The naive model: a textbook Kalman filter over x = vec(G) (column-major, 114 states).
 
-    def __init__(self, G0: np.ndarray, Sigma0: np.ndarray, Q: np.ndarray) -> None:
-        self.x = G0.reshape(-1, order="F").copy()
-        self.P = np.kron(Sigma0, np.eye(6))
-        self.Qf = np.kron(Q, np.eye(6))
-        self.I = np.eye(114)
+    y = G s = (s' kron I6) vec(G); random-walk dynamics with Cov = Q kron I6; measurement noise
+    R = I6 (LML's normalisation). Same interface as the controller's model (``G``,
+    ``version``, ``reset``, ``update_unchecked``).
+    """
 
-    def update(self, w: np.ndarray, y: np.ndarray) -> None:
+    def __init__(self, model: LinearForceModel) -> None:
+        self._G0, self._Sigma0 = model.G.copy(), model.Sigma.copy()
+        self.Qf = np.kron(model.Q, np.eye(N_W))
+        self.I = np.eye(N_W * N_S)
+        self.version = 0
+        self.reset()
+
+    @property
+    def G(self) -> np.ndarray:
+        return self.x.reshape(N_W, N_S, order="F")
+
+    def reset(self) -> None:
+        self.x = self._G0.reshape(-1, order="F").copy()
+        self.P = np.kron(self._Sigma0, np.eye(N_W))
+        self.version += 1
+
+    def update_unchecked(self, s: np.ndarray, y: np.ndarray) -> None:
         P = self.P + self.Qf
-        H = np.kron(w[None, :], np.eye(6))
-        S = H @ P @ H.T + np.eye(6)
+        H = np.kron(s[None, :], np.eye(N_W))
+        S = H @ P @ H.T + np.eye(N_W)
         K = np.linalg.solve(S, H @ P).T
         self.x = self.x + K @ (y - H @ self.x)
         A = self.I - K @ H
         self.P = A @ P @ A.T + K @ K.T
+        self.version += 1
 
 
-def naive_solve(G: np.ndarray, p: np.ndarray, F: np.ndarray, lam: float) -> np.ndarray:
-    F_exp = np.zeros(6)
-    F_exp[2] = max(F[2] - 1.0, -30.0)
-    c = G[:, :6] @ p + G[:, 6:12] @ F + G[:, 18]
-    A = np.vstack([G[:, 12:18], math.sqrt(lam) * np.eye(6)])
-    b = np.concatenate([F_exp - c, math.sqrt(lam) * (p - p)])
-    u: np.ndarray = np.linalg.lstsq(A, b, rcond=None)[0]
-    return u
+class LstsqSolve:
+    """The naive solve of eq. 2: ``np.linalg.lstsq`` on the stacked problem (module docstring),
+    whose normal equations are the closed form's, ridge included."""
+
+    def __init__(self, model: KroneckerKF) -> None:
+        self.model = model
+
+    def solve(
+        self,
+        p_prev: Sequence[float],
+        F_prev: Sequence[float],
+        F_expected_z: float,
+        p_target: Sequence[float],
+        lambda_reg: float,
+        ridge: float = 0.0,
+    ) -> list[float]:
+        G = self.model.G
+        p, F, p_t = np.array(p_prev), np.array(F_prev), np.array(p_target)
+        F_exp = np.zeros(N_W)
+        F_exp[2] = F_expected_z
+        c = G[:, :6] @ p + G[:, 6:12] @ F + G[:, 18]
+        w = math.sqrt(lambda_reg + ridge)
+        A = np.vstack([G[:, CONTROL], w * np.eye(N_W)])
+        b = np.concatenate([F_exp - c, (lambda_reg / w) * (p_t - p)])
+        u: list[float] = np.linalg.lstsq(A, b, rcond=None)[0].tolist()
+        return u
 
 
 def _wrench(t: float, tool: Pose, hole: Pose) -> Wrench:
@@ -81,17 +132,25 @@ def _wrench(t: float, tool: Pose, hole: Pose) -> Wrench:
     return Wrench(t, F)
 
 
-def run(cycles: int) -> dict[str, float | int | str]:
+_BLOCK = 250
+"""Cycles per timing block: each controller runs this many cycles in a row (warm caches; the
+naive reference's 114 x 114 products evict the fast step's), blocks alternate so that both
+sides sample the same machine load."""
+
+_Inputs = tuple[float, ToolState, Wrench, list[TargetObservation]]
+
+
+def _closed_loop_inputs(cycles: int) -> list[_Inputs]:
+    """The inputs of a closed loop run of VFAL until ``cycles`` contact-stage decisions."""
     ctl = VFALController(method_config("vfal"))
     v_hole = np.array([0.01, 0.004, 0.0])
     p_hole0 = np.array([0.5, 0.0, 0.1])
     tool = Pose(p_hole0 + np.array([0.0, 0.0, 0.03]), R_DOWN)
     pending: list[TargetObservation] = []
     next_capture, t = 0.0, 0.0
-    times_ns: list[int] = []
-    stream: list[tuple[np.ndarray, np.ndarray]] = []
-    k = 0
-    while len(times_ns) < cycles:
+    inputs: list[_Inputs] = []
+    decisions = 0
+    while decisions < cycles:
         hole = Pose(p_hole0 + v_hole * t, R_DOWN)
         while next_capture <= t:
             h = Pose(p_hole0 + v_hole * next_capture, R_DOWN)
@@ -99,36 +158,42 @@ def run(cycles: int) -> dict[str, float | int | str]:
             next_capture += 0.05
         ready = [o for o in pending if o.available_time_s <= t]
         pending = [o for o in pending if o.available_time_s > t]
-        state = ToolState(t, tool, np.zeros(6))
-        wrench = _wrench(t, tool, hole)
-        t0 = time.perf_counter_ns()
-        cmd = ctl.step(t, state, wrench, ready)
-        t1 = time.perf_counter_ns()
+        inputs.append((t, ToolState(t, tool, np.zeros(6)), _wrench(t, tool, hole), ready))
+        cmd = ctl.step(*inputs[-1])
         if cmd.stage is Stage.INSERT and cmd.info.u is not None:
-            times_ns.append(t1 - t0)
-            stream.append((cmd.info.u, wrench.wrench_tool))
-        if cmd.stage not in (Stage.WAIT_TARGET, Stage.APPROACH, Stage.DESCEND) and (
-            cmd.stage not in (Stage.CONTACT, Stage.INSERT)
-        ):
+            decisions += 1
+        elif cmd.stage not in (Stage.WAIT_TARGET, Stage.APPROACH, Stage.DESCEND, Stage.CONTACT):
             raise RuntimeError(f"load generator left the contact stage: {cmd.stage}")
         tool = cmd.T_base_tool_target
         t += DT
-        k += 1
+    return inputs
 
-    lml = ctl.model
-    naive = KroneckerKF(lml.G, lml.Sigma, lml.Q)
-    rng = np.random.default_rng(0)
-    naive_ns: list[int] = []
-    for u, F in stream:
-        s = np.concatenate([rng.normal(size=6), F, u, [1.0]])
-        t0 = time.perf_counter_ns()
-        naive.update(s, F)
-        G = naive.x.reshape(6, 19, order="F")
-        naive_solve(G, s[:6], F, 0.1)
-        naive_ns.append(time.perf_counter_ns() - t0)
 
-    us = np.array(times_ns) / 1e3
-    nus = np.array(naive_ns) / 1e3
+def run(cycles: int) -> dict[str, float | int | str]:
+    inputs = _closed_loop_inputs(cycles)
+    fast = VFALController(method_config("vfal"))
+    naive = VFALController(method_config("vfal"))
+    naive.model = KroneckerKF(naive.model)  # type: ignore[assignment]
+    naive.solver = LstsqSolve(naive.model)  # type: ignore[arg-type,assignment]
+    times_ns: dict[str, list[int]] = {"fast": [], "naive": []}
+    commands: dict[str, list[np.ndarray]] = {"fast": [], "naive": []}
+    clock = time.perf_counter_ns
+    for start in range(0, len(inputs), _BLOCK):
+        block = inputs[start : start + _BLOCK]
+        for name, ctl in (("fast", fast), ("naive", naive)):
+            for now_s, state, wrench, ready in block:
+                t0 = clock()
+                cmd = ctl.step(now_s, state, wrench, ready)
+                t1 = clock()
+                if cmd.stage is Stage.INSERT and cmd.info.u is not None:
+                    times_ns[name].append(t1 - t0)
+                commands[name].append(cmd.T_base_tool_target.position_m)
+    if len(times_ns["fast"]) != len(times_ns["naive"]):
+        raise RuntimeError("naive reference diverged from the fast controller's stages")
+    diff_m = float(np.abs(np.array(commands["fast"]) - np.array(commands["naive"])).max())
+
+    us = np.array(times_ns["fast"]) / 1e3
+    nus = np.array(times_ns["naive"]) / 1e3
     p50, p99 = float(np.percentile(us, 50)), float(np.percentile(us, 99))
     n50, n99 = float(np.percentile(nus, 50)), float(np.percentile(nus, 99))
     return {
@@ -137,6 +202,7 @@ def run(cycles: int) -> dict[str, float | int | str]:
         "speedup_vs_naive": round(n50 / p50, 2),
         "naive_p50_us": round(n50, 2),
         "naive_p99_us": round(n99, 2),
+        "max_command_diff_m": float(f"{diff_m:.3g}"),
         "cycles": len(us),
         "python": platform.python_version(),
         "machine": platform.processor() or platform.machine(),
