@@ -1,10 +1,12 @@
-"""Rotation maps and 3x3 products for the 125 Hz hot path, in plain Python floats.
+"""Rotation maps and products for the 125 Hz hot path, in plain Python floats.
 
 ``scipy.spatial.transform.Rotation`` costs ~10-20 us per construction and every small NumPy call
 ~1-3 us, which would dominate the control step; on 3-vectors and 3x3 matrices plain floats are
 cheaper than any array call. A rotation matrix here is a ``Mat3``: its nine entries row-major,
-``(r00, r01, r02, r10, ..., r22)``. :func:`exp_so3` and :func:`log_so3` are the array forms of
-the same maps, for callers that hold arrays. Tested against scipy in tests/control/test_so3.py.
+``(r00, r01, r02, r10, ..., r22)``; chains of rotations use unit quaternions ``Quat`` (a product
+is half the arithmetic of a 3x3 one, exp and log a quarter). :func:`exp_so3` and :func:`log_so3`
+are the array forms of the same maps, for callers that hold arrays. Tested against scipy in
+tests/control/test_so3.py.
 """
 
 from __future__ import annotations
@@ -29,22 +31,27 @@ theta, has too few significant digits left)."""
 
 def exp3(x: float, y: float, z: float) -> Mat3:
     """Rodrigues: rotation matrix of the rotation vector (x, y, z) [rad]."""
-    theta = math.sqrt(x * x + y * y + z * z)
+    xx, yy, zz = x * x, y * y, z * z
+    theta2 = xx + yy + zz
+    theta = math.sqrt(theta2)
     if theta < _SMALL_ANGLE_RAD:
         a, b = 1.0, 0.5
     else:
         a = math.sin(theta) / theta
-        b = (1.0 - math.cos(theta)) / (theta * theta)
+        b = (1.0 - math.cos(theta)) / theta2
+    bx, by = b * x, b * y
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    ax, ay, az = a * x, a * y, a * z
     return (
-        1.0 - b * (y * y + z * z),
-        b * x * y - a * z,
-        b * x * z + a * y,
-        b * x * y + a * z,
-        1.0 - b * (x * x + z * z),
-        b * y * z - a * x,
-        b * x * z - a * y,
-        b * y * z + a * x,
-        1.0 - b * (x * x + y * y),
+        1.0 - b * (yy + zz),
+        bxy - az,
+        bxz + ay,
+        bxy + az,
+        1.0 - b * (xx + zz),
+        byz - ax,
+        bxz - ay,
+        byz + ax,
+        1.0 - b * (xx + yy),
     )
 
 
@@ -140,6 +147,105 @@ def mat_t_vec(A: Sequence[float], x: float, y: float, z: float) -> Vec3:
     """A' (x, y, z) for a 3x3 matrix (row-major nine entries)."""
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
     return (a0 * x + a3 * y + a6 * z, a1 * x + a4 * y + a7 * z, a2 * x + a5 * y + a8 * z)
+
+
+Quat = tuple[float, float, float, float]
+"""A unit quaternion (w, x, y, z), w the scalar part; q and -q are the same rotation."""
+
+
+def quat_exp(x: float, y: float, z: float) -> Quat:
+    """Unit quaternion of the rotation vector (x, y, z) [rad]."""
+    theta = math.sqrt(x * x + y * y + z * z)
+    if theta < _SMALL_ANGLE_RAD:
+        return (1.0, 0.5 * x, 0.5 * y, 0.5 * z)  # sin(t/2)/t = 1/2 - t^2/48: exact here
+    k = math.sin(0.5 * theta) / theta
+    return (math.cos(0.5 * theta), k * x, k * y, k * z)
+
+
+def quat_log(q: Quat) -> Vec3:
+    """Rotation vector [rad], angle in [0, pi], of a unit quaternion (either sign)."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    # atan2 keeps the angle accurate at both ends (as in log3).
+    theta = 2.0 * math.atan2(s, w)
+    if s < _SMALL_ANGLE_RAD:
+        k = 2.0 / w  # theta / s = 2 / w (1 + O(s^2)): exact to double precision here
+    else:
+        k = theta / s
+    return (k * x, k * y, k * z)
+
+
+def quat_mul(a: Quat, b: Quat) -> Quat:
+    """The Hamilton product a b (the rotation b, then a)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def quat_mul_conj(a: Quat, b: Quat) -> Quat:
+    """a b* (b's inverse on the right)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw + ax * bx + ay * by + az * bz,
+        -aw * bx + ax * bw - ay * bz + az * by,
+        -aw * by + ax * bz + ay * bw - az * bx,
+        -aw * bz - ax * by + ay * bx + az * bw,
+    )
+
+
+def quat_to_mat(q: Quat) -> Mat3:
+    """Rotation matrix (nine entries, row-major) of a unit quaternion."""
+    w, x, y, z = q
+    xx, yy, zz = 2.0 * x * x, 2.0 * y * y, 2.0 * z * z
+    xy, xz, yz = 2.0 * x * y, 2.0 * x * z, 2.0 * y * z
+    wx, wy, wz = 2.0 * w * x, 2.0 * w * y, 2.0 * w * z
+    return (
+        1.0 - yy - zz,
+        xy - wz,
+        xz + wy,
+        xy + wz,
+        1.0 - xx - zz,
+        yz - wx,
+        xz - wy,
+        yz + wx,
+        1.0 - xx - yy,
+    )
+
+
+def mat_to_quat(R: Sequence[float]) -> Quat:
+    """Unit quaternion of a rotation matrix (nine entries, row-major), w >= 0. Shepperd's
+    method: the largest of the four squared components is taken from the diagonal, the others
+    from the off-diagonal sums, so no branch divides by a small number."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    tr = r00 + r11 + r22
+    if tr >= r00 and tr >= r11 and tr >= r22:
+        w = 0.5 * math.sqrt(max(1.0 + tr, 0.0))
+        k = 0.25 / w
+        q = (w, k * (r21 - r12), k * (r02 - r20), k * (r10 - r01))
+    elif r00 >= r11 and r00 >= r22:
+        x = 0.5 * math.sqrt(max(1.0 + r00 - r11 - r22, 0.0))
+        k = 0.25 / x
+        q = (k * (r21 - r12), x, k * (r01 + r10), k * (r02 + r20))
+    elif r11 >= r22:
+        y = 0.5 * math.sqrt(max(1.0 - r00 + r11 - r22, 0.0))
+        k = 0.25 / y
+        q = (k * (r02 - r20), k * (r01 + r10), y, k * (r12 + r21))
+    else:
+        z = 0.5 * math.sqrt(max(1.0 - r00 - r11 + r22, 0.0))
+        k = 0.25 / z
+        q = (k * (r10 - r01), k * (r02 + r20), k * (r12 + r21), z)
+    if q[0] < 0.0:
+        q = (-q[0], -q[1], -q[2], -q[3])
+    n = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] * n, q[1] * n, q[2] * n, q[3] * n)
 
 
 def exp_so3(rotvec_rad: FloatArray) -> FloatArray:
