@@ -10,7 +10,7 @@ from scipy.linalg import solve_discrete_are
 
 from vfal.control import ObservationOutcome, TargetFilter, TargetObservation
 from vfal.control.config import TargetFilterConfig
-from vfal.control.so3 import exp_so3
+from vfal.control.so3 import exp3, exp_so3, mat_mul
 from vfal.spatial import Pose
 
 DT = 0.008
@@ -183,8 +183,12 @@ def test_predict_floats_is_predict() -> None:
     for t in np.arange(0.0, 1.0, VISION_PERIOD):
         f.add(_obs(t, 0.06, np.array([0.3 + 0.02 * t, 0.0, 0.1]), R0 @ exp_so3(w * t)), t + 0.06)
     a = f.predict(1.1)
-    position, rotation, twist = f.predict_floats(1.1)
+    position, rotvec, twist = f.predict_floats(1.1)
     # The array form is built from the float form: bit-identical.
     assert np.array_equal(a.position_m, position)
-    assert np.array_equal(a.rotation, np.array(rotation).reshape(3, 3))
+    R = mat_mul(f.reference_rotation, exp3(*rotvec))
+    assert np.array_equal(a.rotation, np.array(R).reshape(3, 3))
     assert np.array_equal(a.twist, twist) and not a.twist.flags.writeable
+    lost, age = f.tracking(1.1)
+    h = f.health(1.1)
+    assert (lost, age) == (h.lost, h.age_s)

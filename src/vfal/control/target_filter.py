@@ -216,16 +216,25 @@ class TargetFilter:
         Raises:
             RuntimeError: if no estimate has been accepted yet.
         """
-        position, rotation, twist = self.predict_floats(t_s)
+        position, rotvec, twist = self.predict_floats(t_s)
         if self._twist_array_of is not self._belief:
             array = np.array(twist)
             array.setflags(write=False)
             self._twist, self._twist_array_of = array, self._belief
+        rotation = mat_mul(self._R_ref, exp3(*rotvec))
         return TargetPrediction(np.array(position), np.array(rotation).reshape(3, 3), self._twist)
 
-    def predict_floats(self, t_s: float) -> tuple[Vec3, Mat3, tuple[float, ...]]:
-        """:meth:`predict` as Python floats: position (3) [m], R_base_hole (nine entries,
-        row-major), twist (6) [m/s, rad/s].
+    @property
+    def reference_rotation(self) -> Mat3:
+        """R_ref (nine entries, row-major): the predicted R_base_hole is R_ref exp(r) with r
+        the rotation vector of :meth:`predict_floats`. Changes only when the filter
+        (re-)initialises."""
+        return self._R_ref
+
+    def predict_floats(self, t_s: float) -> tuple[Vec3, Vec3, tuple[float, ...]]:
+        """:meth:`predict` as Python floats: position (3) [m], the rotation vector r (3) [rad]
+        of R_ref' R_base_hole (so R_base_hole = ``reference_rotation`` exp(r)), twist (6)
+        [m/s, rad/s].
 
         Raises:
             RuntimeError: if no estimate has been accepted yet.
@@ -240,8 +249,18 @@ class TargetFilter:
         dt = t_s - b.t_s
         x0, x1, x2, x3, x4, x5 = b.x
         v0, v1, v2, v3, v4, v5 = b.v
-        R = mat_mul(self._R_ref, exp3(x3 + v3 * dt, x4 + v4 * dt, x5 + v5 * dt))
-        return (x0 + v0 * dt, x1 + v1 * dt, x2 + v2 * dt), R, self._twist_f
+        position = (x0 + v0 * dt, x1 + v1 * dt, x2 + v2 * dt)
+        return position, (x3 + v3 * dt, x4 + v4 * dt, x5 + v5 * dt), self._twist_f
+
+    def tracking(self, now_s: float) -> tuple[bool, float]:
+        """``(lost, age_s)`` of :meth:`health`, without building the record (every cycle)."""
+        if self._belief is None:
+            return True, math.inf
+        age = now_s - self._newest_capture_s
+        lost = self._lost_flag_capture_s >= self._newest_capture_s or (
+            age > self.config.lost_timeout_s
+        )
+        return lost, age
 
     def position_variance(self, t_s: float) -> FloatArray:
         """(3,) predicted variance of the hole position per base axis at ``t_s`` [m^2]."""
@@ -257,9 +276,7 @@ class TargetFilter:
     def health(self, now_s: float) -> TrackingHealth:
         """Tracking health at ``now_s``."""
         b = self._belief
-        age = now_s - self._newest_capture_s if b is not None else math.inf
-        flagged = self._lost_flag_capture_s >= self._newest_capture_s
-        lost = b is None or flagged or age > self.config.lost_timeout_s
+        lost, age = self.tracking(now_s)
         return TrackingHealth(
             b is not None,
             lost,
@@ -296,46 +313,76 @@ class TargetFilter:
         self.n_accepted += 1
 
     def _fold(self, b: _Belief, t_fold: float, z: tuple[float, ...]) -> tuple[_Belief, bool]:
-        """Predict to t_fold, gate, update. Returns the new belief and whether z was used."""
+        """Predict to t_fold, gate, update. Returns the new belief and whether z was used.
+
+        Six independent scalar filters, written out per axis: in CPython a loop or a
+        comprehension over six entries costs several times the arithmetic."""
         dt = t_fold - b.t_s
         q3, q2 = dt**3 / 3.0, dt**2 / 2.0
-        x, P00, P01, P11, innov, S = [], [], [], [], [], []
-        d2 = [0.0, 0.0]  # position, rotation block
-        for i, (xi, vi, p00, p01, p11, qi, ri, zi) in enumerate(
-            zip(b.x, b.v, b.P00, b.P01, b.P11, self._q, self._r, z, strict=True)
-        ):
-            xi += vi * dt
-            p00 = p00 + dt * (2.0 * p01 + dt * p11) + qi * q3
-            p01 = p01 + dt * p11 + qi * q2
-            si = p00 + ri
-            e = zi - xi
-            d2[i // 3] += e * e / si
-            x.append(xi)
-            P00.append(p00)
-            P01.append(p01)
-            P11.append(p11 + qi * dt)
-            innov.append(e)
-            S.append(si)
-        d2_pos, d2_rot = d2
+        (x0, x1, x2, x3, x4, x5), (v0, v1, v2, v3, v4, v5) = b.x, b.v
+        (a0, a1, a2, a3, a4, a5), (c0, c1, c2, c3, c4, c5) = b.P00, b.P01
+        d0, d1, d2, d3, d4, d5 = b.P11
+        qp, qr = self._q[0], self._q[3]  # position and rotation axes share their noise
+        rp, rr = self._r[0], self._r[3]
+        # Predict: x += v dt; P00 += dt (2 P01 + dt P11) + q dt^3/3; P01 += dt P11 + q dt^2/2.
+        x0, x1, x2, x3, x4, x5 = (
+            x0 + v0 * dt,
+            x1 + v1 * dt,
+            x2 + v2 * dt,
+            x3 + v3 * dt,
+            x4 + v4 * dt,
+            x5 + v5 * dt,
+        )
+        a0 = a0 + dt * (2.0 * c0 + dt * d0) + qp * q3
+        a1 = a1 + dt * (2.0 * c1 + dt * d1) + qp * q3
+        a2 = a2 + dt * (2.0 * c2 + dt * d2) + qp * q3
+        a3 = a3 + dt * (2.0 * c3 + dt * d3) + qr * q3
+        a4 = a4 + dt * (2.0 * c4 + dt * d4) + qr * q3
+        a5 = a5 + dt * (2.0 * c5 + dt * d5) + qr * q3
+        c0, c1, c2 = c0 + dt * d0 + qp * q2, c1 + dt * d1 + qp * q2, c2 + dt * d2 + qp * q2
+        c3, c4, c5 = c3 + dt * d3 + qr * q2, c4 + dt * d4 + qr * q2, c5 + dt * d5 + qr * q2
+        d0, d1, d2, d3, d4, d5 = (
+            d0 + qp * dt,
+            d1 + qp * dt,
+            d2 + qp * dt,
+            d3 + qr * dt,
+            d4 + qr * dt,
+            d5 + qr * dt,
+        )
+        # Gate on the normalised innovation of each 3-D block.
+        s0, s1, s2, s3, s4, s5 = a0 + rp, a1 + rp, a2 + rp, a3 + rr, a4 + rr, a5 + rr
+        e0, e1, e2, e3, e4, e5 = z[0] - x0, z[1] - x1, z[2] - x2, z[3] - x3, z[4] - x4, z[5] - x5
+        d2_pos = e0 * e0 / s0 + e1 * e1 / s1 + e2 * e2 / s2
+        d2_rot = e3 * e3 / s3 + e4 * e4 / s4 + e5 * e5 / s5
+        P00, P01, P11 = (a0, a1, a2, a3, a4, a5), (c0, c1, c2, c3, c4, c5), (d0, d1, d2, d3, d4, d5)
         if d2_pos > self.config.gate_chi2 or d2_rot > self.config.gate_chi2:
-            P = tuple(P00), tuple(P01), tuple(P11)
-            return _Belief(t_fold, tuple(x), b.v, *P, b.rejections + 1, b.nis_ema), False
-        x_new, v_new, P00_new, P01_new, P11_new = [], [], [], [], []
-        for xi, vi, p00, p01, p11, e, si in zip(x, b.v, P00, P01, P11, innov, S, strict=True):
-            k0, k1 = p00 / si, p01 / si
-            x_new.append(xi + k0 * e)
-            v_new.append(vi + k1 * e)
-            P00_new.append(p00 * (1.0 - k0))
-            P01_new.append(p01 * (1.0 - k0))
-            P11_new.append(p11 - k1 * p01)
+            x = (x0, x1, x2, x3, x4, x5)
+            return _Belief(t_fold, x, b.v, P00, P01, P11, b.rejections + 1, b.nis_ema), False
+        # Update with the gains K0 = P00 / S, K1 = P01 / S.
+        k0, k1, k2, k3, k4, k5 = a0 / s0, a1 / s1, a2 / s2, a3 / s3, a4 / s4, a5 / s5
+        g0, g1, g2, g3, g4, g5 = c0 / s0, c1 / s1, c2 / s2, c3 / s3, c4 / s4, c5 / s5
         alpha = self.config.nis_ema_alpha
         belief = _Belief(
             t_fold,
-            tuple(x_new),
-            tuple(v_new),
-            tuple(P00_new),
-            tuple(P01_new),
-            tuple(P11_new),
+            (x0 + k0 * e0, x1 + k1 * e1, x2 + k2 * e2, x3 + k3 * e3, x4 + k4 * e4, x5 + k5 * e5),
+            (v0 + g0 * e0, v1 + g1 * e1, v2 + g2 * e2, v3 + g3 * e3, v4 + g4 * e4, v5 + g5 * e5),
+            (
+                a0 * (1.0 - k0),
+                a1 * (1.0 - k1),
+                a2 * (1.0 - k2),
+                a3 * (1.0 - k3),
+                a4 * (1.0 - k4),
+                a5 * (1.0 - k5),
+            ),
+            (
+                c0 * (1.0 - k0),
+                c1 * (1.0 - k1),
+                c2 * (1.0 - k2),
+                c3 * (1.0 - k3),
+                c4 * (1.0 - k4),
+                c5 * (1.0 - k5),
+            ),
+            (d0 - g0 * c0, d1 - g1 * c1, d2 - g2 * c2, d3 - g3 * c3, d4 - g4 * c4, d5 - g5 * c5),
             0,
             (1.0 - alpha) * b.nis_ema + alpha * d2_pos,
         )
