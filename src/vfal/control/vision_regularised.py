@@ -115,9 +115,12 @@ class ControlSolver:
         self._key: tuple[int, float, float] | None = None
         self._L: FloatArray | None = None
         self._mu, self._mu_eye = 0.0, 0.0 * _EYE6  # (lambda + ridge) I of the direct solve
-        # Views of the model's G, which lives in one buffer for the model's lifetime.
-        G = model.G
-        self._G, self._Gu_T, self._g_z = G, G[:, CONTROL].T, G[2, CONTROL]
+        # A view of the model's G, which lives in one buffer for the model's lifetime, and
+        # [G | e_z] for the direct solve (e_z: the z unit vector of the wrench).
+        self._G = model.G
+        self._W = np.zeros((6, 20))
+        self._W[2, 19] = 1.0
+        self._W_u_T = self._W[:, CONTROL].T
 
     def solve(
         self,
@@ -144,8 +147,10 @@ class ControlSolver:
             self._key, self._L = key, None
             return self._direct(p_prev, F_prev, F_expected_z, p_target, lambda_reg, ridge)
         L = self._L if self._L is not None else self._factor(lambda_reg, ridge)
-        x = [*p_prev, *F_prev, 1.0, F_expected_z]
-        x += [t - p for t, p in zip(p_target, p_prev, strict=True)]
+        p0, p1, p2, p3, p4, p5 = p_prev
+        t0, t1, t2, t3, t4, t5 = p_target
+        x = [p0, p1, p2, p3, p4, p5, *F_prev, 1.0, F_expected_z]
+        x += (t0 - p0, t1 - p1, t2 - p2, t3 - p3, t4 - p4, t5 - p5)
         u: list[float] = L.dot(np.array(x)).tolist()
         return u
 
@@ -158,20 +163,25 @@ class ControlSolver:
         lambda_reg: float,
         ridge: float,
     ) -> list[float]:
-        # One product gives both halves of the normal equations: T = G_u' G holds G_u' G_u and
-        # G_u' c = T [p, F, 0, 1]; G_u' F_exp is F_exp_z times row z of G_u.
-        T = self._Gu_T.dot(self._G)
-        q = T.dot(np.array([*p_prev, *F_prev, *_ZERO_U_ONE_F])).tolist()
-        g_z = self._g_z.tolist()
-        rhs = [
-            F_expected_z * g - qi + lambda_reg * (t - p)
-            for g, qi, t, p in zip(g_z, q, p_target, p_prev, strict=True)
-        ]
+        # With mu = lambda + ridge and u = v + (lambda / mu) d, d = p_target - p, the normal
+        # equations M u = G_u'(F_exp - c) + lambda d become M v = G_u'(F_exp - G s') with
+        # s' = [p, F, (lambda / mu) d, 1]: both sides from T = G_u' [G | e_z], one product,
+        # and the right-hand side is T [-s', F_exp_z], one more.
         mu = lambda_reg + ridge
         if mu != self._mu:
             self._mu, self._mu_eye = mu, mu * _EYE6
-        u: list[float] = _spd_solve(T[:, CONTROL] + self._mu_eye, np.array(rhs)).tolist()
-        return u
+        k = lambda_reg / mu if mu > 0.0 else 0.0
+        p0, p1, p2, p3, p4, p5 = p_prev
+        t0, t1, t2, t3, t4, t5 = p_target
+        d0, d1, d2 = k * (t0 - p0), k * (t1 - p1), k * (t2 - p2)
+        d3, d4, d5 = k * (t3 - p3), k * (t4 - p4), k * (t5 - p5)
+        W = self._W
+        np.copyto(W[:, :19], self._G)
+        T = self._W_u_T.dot(W)
+        x = np.array([p0, p1, p2, p3, p4, p5, *F_prev, d0, d1, d2, d3, d4, d5, 1.0, -F_expected_z])
+        v0, v1, v2, v3, v4, v5 = _spd_solve(T[:, CONTROL] + self._mu_eye, T.dot(x)).tolist()
+        # The sign: T x = G_u'(G s' - F_exp) = -(right-hand side), so u = d - v.
+        return [d0 - v0, d1 - v1, d2 - v2, d3 - v3, d4 - v4, d5 - v5]
 
     def _factor(self, lambda_reg: float, ridge: float) -> FloatArray:
         G = self.model.G
