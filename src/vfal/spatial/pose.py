@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 FloatArray = NDArray[np.float64]
+_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
 
 
 def _as_vec(x: ArrayLike, n: int, name: str) -> FloatArray:
@@ -41,8 +42,8 @@ class Pose:
         if (
             type(p) is np.ndarray
             and type(r) is np.ndarray
-            and p.dtype == np.float64
-            and r.dtype == np.float64
+            and p.dtype is _F64
+            and r.dtype is _F64
             and p.shape == (3,)
             and r.shape == (3, 3)
         ):
