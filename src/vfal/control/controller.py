@@ -50,13 +50,19 @@ from vfal.control.fin_peaks import FinEvent, FinPeakDetector
 from vfal.control.lml import LinearForceModel
 from vfal.control.so3 import (
     Mat3,
+    Quat,
     exp3,
     log3,
     mat_mul,
-    mat_mul_nt,
     mat_mul_tn,
     mat_t_vec,
+    mat_to_quat,
     mat_vec,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_mul_conj,
+    quat_to_mat,
 )
 from vfal.control.stages import Event, Stage, StageInputs, StageMachine
 from vfal.control.target_filter import (
@@ -64,7 +70,6 @@ from vfal.control.target_filter import (
     TargetFilter,
     TargetObservation,
     TargetPrediction,
-    TrackingHealth,
 )
 from vfal.control.vision_regularised import (
     ControlSolver,
@@ -85,6 +90,7 @@ _ZERO6_F = (0.0,) * 6
 _Z = np.array([0.0, 0.0, 1.0])
 _HELD_STAGES = (Stage.WAIT_TARGET, Stage.COMPLETE, Stage.DONE, Stage.FAILED)
 _CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
+_NO_EVENTS: frozenset[Event] = frozenset()
 
 
 class _Held(NamedTuple):
@@ -93,6 +99,7 @@ class _Held(NamedTuple):
     position_m: Sequence[float]  # (3) [m]
     rotation: Mat3  # R_base_tool, row-major
     twist: Sequence[float]  # (6) [m/s, rad/s]
+    quat: Quat | None = None  # the rotation as a quaternion, where the stage had it
 
 
 def _floats(cmd: PoseTarget) -> _Held:
@@ -183,6 +190,27 @@ class VFALController:
         self._max_rot_deg = (
             ins.max_step_rotation_rad * scale * _RAD_TO_DEG if ins.control_rotation else 0.0
         )
+        # Read every cycle (the configuration is frozen): plain attributes.
+        self._force_at_vision_rate = m.force_at_vision_rate
+        self._jam_recovery = m.jam_recovery
+        self._vision_policy = m.contact_policy is ContactPolicy.VISION
+        self._decide_on_vision = m.decide_on_vision
+        self._learn_online = m.learn_online
+        self._adaptive_lambda = m.adaptive_lambda
+        self._contact_threshold_n = ins.contact_threshold_n
+        self._f_max_n = ins.f_max_n
+        self._delta_n = ins.delta_n
+        self._lambda_reg = ins.lambda_reg
+        self._solve_ridge = ins.solve_ridge
+        self._execution_lead_s = c.execution_lead_s
+        self._velocity_gain_per_s = c.contact_velocity_gain_per_s
+        self._learn_u_accum = m.learn_online and not c.learn_executed_offset
+        self._filter_velocity = m.terminal_velocity is TerminalVelocity.FILTER
+        self._blend_b = (
+            min(1.0, self._decision_period_s / c.contact_command_smoothing_s)
+            if c.contact_command_smoothing_s > 0.0
+            else 0.0
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -213,6 +241,10 @@ class VFALController:
         self._v_ref_N: Mat3 | None = None
         self._v_ref_n: list[float] = [0.0] * 6
         self._v_ref_dz_mm = 0.0
+        self._N_q: Quat = (1.0, 0.0, 0.0, 0.0)  # R_N as a quaternion
+        self._A: Quat = self._N_q  # cache of _reference_in_N_rotation
+        self._A_of: Mat3 | None = None
+        self._A_N: Mat3 | None = None
 
     # -- the cycle ----------------------------------------------------------------------------
 
@@ -264,28 +296,26 @@ class VFALController:
         if self._last is None:
             self._last = _Held(tool_p, tuple(tool_R), _ZERO6_F)
 
-        m = self.config.method
-        if m.force_at_vision_rate:
+        if self._force_at_vision_rate:
             if new_vision or self._held_wrench is None:
                 self._held_wrench = F_tool
             F_tool = self._held_wrench
-        fresh_force = new_vision or not m.force_at_vision_rate
+        fresh_force = new_vision or not self._force_at_vision_rate
 
-        health = self.filter.health(now_s)
+        lost, age_s = self.filter.tracking(now_s)
         stage = self.stages.stage
         jam = False
         if stage in _CONTACT_STAGES and fresh_force:
             fin = self.fins.update(-F_tool[2])
             if fin is FinEvent.PEAK:
                 events.append(Event.FIN_PEAK)
-            jam = fin is FinEvent.JAM and m.jam_recovery
-        ins = self.config.insertion
+            jam = fin is FinEvent.JAM and self._jam_recovery
         fx, fy, fz = F_tool[0], F_tool[1], F_tool[2]
         inputs = StageInputs(  # positional: keywords cost a microsecond here
-            not health.lost,  # tracking_ok
+            not lost,  # tracking_ok
             self._aligned,  # aligned
-            math.sqrt(fx * fx + fy * fy + fz * fz) > ins.contact_threshold_n,  # contact
-            fz <= ins.f_max_n,  # complete
+            math.sqrt(fx * fx + fy * fy + fz * fz) > self._contact_threshold_n,  # contact
+            fz <= self._f_max_n,  # complete
             jam,  # jam
             self._motion_done(stage),  # motion_done
             self._uses_vision_in_contact,  # vision_in_contact
@@ -302,9 +332,9 @@ class VFALController:
         elif new_stage in (Stage.APPROACH, Stage.DESCEND):
             cmd = _floats(self._approach(new_stage, now_s, T_tool))
         elif new_stage in _CONTACT_STAGES:
-            if m.contact_policy is ContactPolicy.VISION:
+            if self._vision_policy:
                 cmd = _floats(self._vision_insert(now_s, T_tool))
-            elif m.decide_on_vision and not new_vision and new_stage is Stage.INSERT:
+            elif self._decide_on_vision and not new_vision and new_stage is Stage.INSERT:
                 # Blocked on the estimator: the robot goes on executing the last command, its
                 # pose carried along by its terminal velocity (docs/control.md, methods).
                 c_dt = self.config.control_period_s
@@ -315,7 +345,7 @@ class VFALController:
                     last.twist,
                 )
             else:
-                cmd, lam, u = self._force_insert(now_s, tool_p, tool_R, F_tool, fresh_force, health)
+                cmd, lam, u = self._force_insert(now_s, tool_p, tool_R, F_tool, fresh_force, lost)
         else:
             cmd = _floats(self._lift_or_retreat(new_stage, now_s))
         twist_out = self._smooth_twist(cmd.twist)
@@ -324,20 +354,21 @@ class VFALController:
             b0, b1, b2, b3, b4, b5 = self._twist_fb
             twist_out = [t0 + b0, t1 + b1, t2 + b2, t3 + b3, t4 + b4, t5 + b5]
         self._twist_fb = _ZERO6_F
-        self._last = _Held(cmd.position_m, cmd.rotation, twist_out)
-        pose = np.array([*cmd.position_m, *cmd.rotation])  # one allocation for the pose
+        self._last = _Held(cmd.position_m, cmd.rotation, twist_out, cmd.quat)
+        # One allocation for the output's position, rotation, twist and u (separate views).
+        out = np.array([*cmd.position_m, *cmd.rotation, *twist_out, *(u or ())])
         return ControlCommand(
-            Pose(pose[:3], pose[3:].reshape(3, 3)),
-            np.array(twist_out),
+            Pose(out[:3], out[3:12].reshape(3, 3)),
+            out[12:18],
             new_stage,
-            frozenset(events),
+            frozenset(events) if events else _NO_EVENTS,
             StepInfo(
                 lam,
-                None if u is None else np.array(u),
+                None if u is None else out[18:],
                 self.fins.peak_count,
                 self.stages.retries,
                 self.stages.retreats,
-                health.age_s,
+                age_s,
                 False,
             ),
         )
@@ -392,7 +423,7 @@ class VFALController:
             self._last = _floats(PoseTarget(T_tool.position_m, T_tool.rotation, _ZERO6))
         else:
             self._last = _Held(self._last.position_m, self._last.rotation, _ZERO6_F)
-        health = self.filter.health(now_s)
+        _, age_s = self.filter.tracking(now_s)
         return ControlCommand(
             Pose(np.array(self._last.position_m), np.array(self._last.rotation).reshape(3, 3)),
             _ZERO6.copy(),
@@ -404,7 +435,7 @@ class VFALController:
                 self.fins.peak_count,
                 self.stages.retries,
                 self.stages.retreats,
-                health.age_s,
+                age_s,
                 True,
             ),
         )
@@ -419,6 +450,7 @@ class VFALController:
             self._N_R = T_tool.rotation.copy()
             self._N_t = T_tool.position_m.copy()
             self._N_Rf = tuple(self._N_R.ravel().tolist())
+            self._N_q = mat_to_quat(self._N_Rf)
             self._N_tf = self._N_t.tolist()
             self.model.reset()
             self.fins.reset()
@@ -493,12 +525,12 @@ class VFALController:
         tool_R: Sequence[float],
         F_tool: Sequence[float],
         fresh_force: bool,
-        health: TrackingHealth,
+        lost: bool,
     ) -> tuple[_Held, float, list[float]]:
         """One decision of eq. 2 in the task frame N (see the module docstring), on floats:
-        ``tool_p`` (3) [m], ``tool_R`` (nine entries, row-major) and ``F_tool`` (6) [N, N m]."""
+        ``tool_p`` (3) [m], ``tool_R`` (nine entries, row-major) and ``F_tool`` (6) [N, N m];
+        ``lost``: tracking is lost."""
         c = self.config
-        m, ins = c.method, c.insertion
         RN, (nx, ny, nz) = self._N_Rf, self._N_tf
         R_rel = mat_mul_tn(RN, tool_R)
         dx, dy, dz = mat_t_vec(RN, tool_p[0] - nx, tool_p[1] - ny, tool_p[2] - nz)
@@ -512,25 +544,32 @@ class VFALController:
         T_dec = self._decision_period_s
         # A lost track is never extrapolated: the force-only fallbacks (v_pre, p) take over.
         pred = None
-        if self._needs_prediction_in_contact and not health.lost:
-            pred = self.filter.predict_floats(now_s + c.execution_lead_s)
+        if self._needs_prediction_in_contact and not lost:
+            pred = self.filter.predict_floats(now_s + self._execution_lead_s)
         v_ref: Sequence[float]
-        if m.terminal_velocity is TerminalVelocity.FILTER and pred is not None:
+        if self._filter_velocity and pred is not None:
             v_ref = pred[2]
         else:
             v_ref = self._v_pre
 
         if fresh_force:
-            if m.learn_online and self._anchor is not None:
+            if self._learn_online and self._anchor is not None:
                 p_a, F_a, t_a, v_a = self._anchor
-                if c.learn_executed_offset:
+                if self._learn_u_accum:
+                    u_learn = self._u_accum
+                else:
                     # The offset the tool really made relative to the hole's own motion
                     # (docs/control.md, "Command shaping"): the position controller executes
                     # only part of a commanded offset within a cycle.
                     dt = now_s - t_a
-                    u_learn = [x - xa - va * dt for x, xa, va in zip(p, p_a, v_a, strict=True)]
-                else:
-                    u_learn = self._u_accum
+                    u_learn = [
+                        p[0] - p_a[0] - v_a[0] * dt,
+                        p[1] - p_a[1] - v_a[1] * dt,
+                        p[2] - p_a[2] - v_a[2] * dt,
+                        p[3] - p_a[3] - v_a[3] * dt,
+                        p[4] - p_a[4] - v_a[4] * dt,
+                        p[5] - p_a[5] - v_a[5] * dt,
+                    ]
                 pair = np.array([*p_a, *F_a, *u_learn, 1.0, *F])  # (s (19), wrench (6))
                 self.model.update_unchecked(pair[:19], pair[19:])
         v_n, target_dz_mm = self._reference_in_N(v_ref)
@@ -539,9 +578,10 @@ class VFALController:
             self._u_accum = [0.0] * 6
         zx, zy, zz = RN[2], RN[5], RN[8]  # N's z axis in the base frame
         if pred is not None:
-            (hx, hy, hz), R_hole, _ = pred
+            (hx, hy, hz), r_hole, _ = pred
             tx, ty, tz = mat_t_vec(RN, hx - nx, hy - ny, hz - nz)
-            ax, ay, az = log3(mat_mul_tn(RN, R_hole))
+            # R_N' R_base_hole = (R_N' R_ref) exp(r), the first factor cached.
+            ax, ay, az = quat_log(quat_mul(self._reference_in_N_rotation(), quat_exp(*r_hole)))
             p_t = [tx * _M_TO_MM, ty * _M_TO_MM, tz * _M_TO_MM, ax * _RAD_TO_DEG, ay * _RAD_TO_DEG]
             p_t.append(az * _RAD_TO_DEG)
         else:
@@ -550,36 +590,37 @@ class VFALController:
         # (the tool is meant to go past it); z is normalised after the solve anyway.
         p_t[2] = p[2] + target_dz_mm + self._insert_step_mm
 
-        lam = ins.lambda_reg
-        if m.adaptive_lambda and pred is not None:
+        lam = self._lambda_reg
+        if self._adaptive_lambda and pred is not None:
             hvx, hvy, hvz = pred[2][:3]
-            t_exec = now_s + c.execution_lead_s
+            t_exec = now_s + self._execution_lead_s
             lam = adaptive_lambda(
                 c.adaptive_lambda,
                 math.sqrt(hvx * hvx + hvy * hvy + hvz * hvz),
                 sum(self.filter.position_variance(t_exec).tolist()) / 3.0,
-                health.nis_ema,
+                self.filter.health(now_s).nis_ema,
             )
-        F_exp_z = expected_force_z(F[2], ins.delta_n, ins.f_max_n)
-        u = self.solver.solve(p, F, F_exp_z, p_t, lam, ins.solve_ridge)
+        F_exp_z = expected_force_z(F[2], self._delta_n, self._f_max_n)
+        u = self.solver.solve(p, F, F_exp_z, p_t, lam, self._solve_ridge)
         u = shape_step_floats(
             u, target_dz_mm, self._insert_step_mm, self._max_lat_mm, self._max_rot_deg
         )
         u0, u1, u2, u3, u4, u5 = u
-        a0, a1, a2, a3, a4, a5 = self._u_accum
-        self._u_accum = [a0 + u0, a1 + u1, a2 + u2, a3 + u3, a4 + u4, a5 + u5]
+        if self._learn_u_accum:
+            a0, a1, a2, a3, a4, a5 = self._u_accum
+            self._u_accum = [a0 + u0, a1 + u1, a2 + u2, a3 + u3, a4 + u4, a5 + u5]
 
         # The command N * pose(p + u).
         k_mm, k_deg = 1.0 / _M_TO_MM, 1.0 / _RAD_TO_DEG
         qx, qy, qz = mat_vec(RN, (p[0] + u0) * k_mm, (p[1] + u1) * k_mm, (p[2] + u2) * k_mm)
         position: Sequence[float] = (nx + qx, ny + qy, nz + qz)
-        rotation = mat_mul(RN, exp3((p[3] + u3) * k_deg, (p[4] + u4) * k_deg, (p[5] + u5) * k_deg))
-        position, rotation = self._blend_contact_command(position, rotation, T_dec)
+        q_rel = quat_exp((p[3] + u3) * k_deg, (p[4] + u4) * k_deg, (p[5] + u5) * k_deg)
+        position, quat = self._blend_contact_command(position, quat_mul(self._N_q, q_rel), T_dec)
         # Terminal velocity: the target's (paper), plus the insertion speed the z step asks for
         # relative to it. A position controller with a response lag executes an offset from the
         # current pose only partly within one cycle; without the insertion speed in its velocity
         # reference it would creep (the z-speed normalisation would not hold).
-        k_u = c.contact_velocity_gain_per_s
+        k_u = self._velocity_gain_per_s
         if k_u > 0.0:
             k_lat, k_rot = k_u / _M_TO_MM, k_u / _RAD_TO_DEG
             fx, fy, fz = mat_vec(RN, u3, u4, u5)
@@ -596,7 +637,7 @@ class VFALController:
         if dz_rel_mm != 0.0:
             v_dz = dz_rel_mm / (T_dec * _M_TO_MM)
             twist = (v_ref[0] + zx * v_dz, v_ref[1] + zy * v_dz, v_ref[2] + zz * v_dz, *v_ref[3:])
-        return _Held(position, rotation, twist), lam, u
+        return _Held(position, quat_to_mat(quat), twist, quat), lam, u
 
     def _reference_in_N(self, v_ref: Sequence[float]) -> tuple[list[float], float]:
         """The reference twist in N [mm/s | deg/s] and its z step over the decision period
@@ -614,18 +655,27 @@ class VFALController:
             self._v_ref_of, self._v_ref_N = v_ref, RN
         return self._v_ref_n, self._v_ref_dz_mm
 
+    def _reference_in_N_rotation(self) -> Quat:
+        """R_N' R_ref as a quaternion, the target filter's reference rotation in N (cached on
+        the identity of both; they change only at contact and when the filter re-initialises)."""
+        R_ref = self.filter.reference_rotation
+        if R_ref is not self._A_of or self._N_Rf is not self._A_N:
+            w, x, y, z = self._N_q
+            self._A = quat_mul((w, -x, -y, -z), mat_to_quat(R_ref))
+            self._A_of, self._A_N = R_ref, self._N_Rf
+        return self._A
+
     def _blend_contact_command(
-        self, position: Sequence[float], rotation: Mat3, T_dec: float
-    ) -> tuple[Sequence[float], Mat3]:
+        self, position: Sequence[float], quat: Quat, T_dec: float
+    ) -> tuple[Sequence[float], Quat]:
         """Moves the command laterally (and in rotation) from the previous one, advanced by its
         terminal velocity over the decision period, toward ``measured + u`` with the time
         constant ``contact_command_smoothing_s``; along N's z it is ``measured + u`` exactly
-        (docs/control.md, "Command shaping")."""
-        tau = self.config.contact_command_smoothing_s
-        last = self._last
-        if tau <= 0.0 or last is None:
-            return position, rotation
-        b = min(1.0, T_dec / tau)
+        (docs/control.md, "Command shaping"). Rotations as quaternions (``quat``: the command
+        ``measured + u``)."""
+        b, last = self._blend_b, self._last
+        if b <= 0.0 or last is None:
+            return position, quat
         (lx, ly, lz), lv = last.position_m, last.twist
         rx, ry, rz = lx + lv[0] * T_dec, ly + lv[1] * T_dec, lz + lv[2] * T_dec
         x, y, z = position
@@ -635,9 +685,10 @@ class VFALController:
         zx, zy, zz = RN[2], RN[5], RN[8]
         along = zx * (x - px) + zy * (y - py) + zz * (z - pz)
         pos = (px + zx * along, py + zy * along, pz + zz * along)
-        ex, ey, ez = log3(mat_mul_nt(rotation, last.rotation))
-        rot = mat_mul(exp3(b * ex, b * ey, b * ez), last.rotation)
-        return pos, rot
+        # R = exp(b log(R_cmd R_last')) R_last: a fraction b of the way along the geodesic.
+        q_last = last.quat if last.quat is not None else mat_to_quat(last.rotation)
+        ex, ey, ez = quat_log(quat_mul_conj(quat, q_last))
+        return pos, quat_mul(quat_exp(b * ex, b * ey, b * ez), q_last)
 
     def _motion_done(self, stage: Stage) -> bool:
         c = self.config
