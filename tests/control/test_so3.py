@@ -18,7 +18,13 @@ from vfal.control.so3 import (
     mat_mul_nt,
     mat_mul_tn,
     mat_t_vec,
+    mat_to_quat,
     mat_vec,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_mul_conj,
+    quat_to_mat,
 )
 
 unit = st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3)
@@ -67,3 +73,29 @@ def test_float_products_match_numpy(
     # The array forms are the float forms (one implementation): bit-identical.
     assert np.array_equal(exp_so3(np.array(a)), An)
     assert np.array_equal(log_so3(An), np.array(log3(A)))
+
+
+@given(axis=unit, angle=angles, other=st.tuples(*[st.floats(-3.0, 3.0)] * 3))
+@settings(max_examples=300, deadline=None)
+def test_quaternions_match_scipy(
+    axis: tuple[float, float, float], angle: float, other: tuple[float, float, float]
+) -> None:
+    rv = angle * np.asarray(axis) / np.linalg.norm(axis)
+    q = quat_exp(*rv)
+    R = Rotation.from_rotvec(rv).as_matrix()
+    # Closed forms in double precision, as in test_exp_and_log_match_scipy.
+    np.testing.assert_allclose(np.array(quat_to_mat(q)).reshape(3, 3), R, atol=1e-12)
+    back = mat_to_quat(tuple(R.ravel()))
+    assert back[0] >= 0.0
+    np.testing.assert_allclose(np.abs(np.dot(back, q)), 1.0, atol=1e-12)  # q or -q
+    if angle < math.pi - 1e-6:
+        np.testing.assert_allclose(quat_log(q), rv, atol=1e-9)  # as log_so3 away from pi
+        np.testing.assert_allclose(quat_log(tuple(-c for c in q)), rv, atol=1e-9)  # either sign
+    p = quat_exp(*other)
+    P = np.array(quat_to_mat(p)).reshape(3, 3)
+    np.testing.assert_allclose(
+        np.array(quat_to_mat(quat_mul(p, q))).reshape(3, 3), P @ R, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        np.array(quat_to_mat(quat_mul_conj(p, q))).reshape(3, 3), P @ R.T, atol=1e-12
+    )
