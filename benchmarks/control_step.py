@@ -21,8 +21,12 @@ with a solve; one in six folds a vision estimate).
   Its commands are checked against the fast side's (``max_command_diff_m``): both solve the
   same problem, so they agree to roundoff.
 
-``speedup_vs_naive`` = naive p50 / VFAL p50. The machine's load average is printed with the
-figures: on a shared machine preemption sets the p99.
+Timing: ``p50_us``, ``p99_us``, ``naive_*`` and ``speedup_vs_naive`` (= naive p50 / VFAL p50)
+are the **compute** per cycle, the thread's CPU time (``time.thread_time_ns``, ns resolution,
+~0.3 us per read on both sides); the ``wall_*`` figures are ``perf_counter_ns`` and include
+the time the process was preempted, which on a shared machine sets the wall p99 (a 4 ms time
+slice). On a quiet machine the two agree. The load average is printed with the figures: a busy
+sibling hyperthread slows the interpreted step more than the naive reference's BLAS products.
 
 Example::
 
@@ -175,35 +179,42 @@ def run(cycles: int) -> dict[str, float | int | str]:
     naive = VFALController(method_config("vfal"))
     naive.model = KroneckerKF(naive.model)  # type: ignore[assignment]
     naive.solver = LstsqSolve(naive.model)  # type: ignore[arg-type,assignment]
-    times_ns: dict[str, list[int]] = {"fast": [], "naive": []}
+    cpu_ns: dict[str, list[int]] = {"fast": [], "naive": []}
+    wall_ns: dict[str, list[int]] = {"fast": [], "naive": []}
     commands: dict[str, list[np.ndarray]] = {"fast": [], "naive": []}
-    clock = time.perf_counter_ns
+    wall, cpu = time.perf_counter_ns, time.thread_time_ns
     for start in range(0, len(inputs), _BLOCK):
         block = inputs[start : start + _BLOCK]
         for name, ctl in (("fast", fast), ("naive", naive)):
             for now_s, state, wrench, ready in block:
-                t0 = clock()
+                w0, c0 = wall(), cpu()
                 cmd = ctl.step(now_s, state, wrench, ready)
-                t1 = clock()
+                c1, w1 = cpu(), wall()
                 if cmd.stage is Stage.INSERT and cmd.info.u is not None:
-                    times_ns[name].append(t1 - t0)
+                    cpu_ns[name].append(c1 - c0)
+                    wall_ns[name].append(w1 - w0)
                 commands[name].append(cmd.T_base_tool_target.position_m)
-    if len(times_ns["fast"]) != len(times_ns["naive"]):
+    if len(cpu_ns["fast"]) != len(cpu_ns["naive"]):
         raise RuntimeError("naive reference diverged from the fast controller's stages")
     diff_m = float(np.abs(np.array(commands["fast"]) - np.array(commands["naive"])).max())
 
-    us = np.array(times_ns["fast"]) / 1e3
-    nus = np.array(times_ns["naive"]) / 1e3
-    p50, p99 = float(np.percentile(us, 50)), float(np.percentile(us, 99))
-    n50, n99 = float(np.percentile(nus, 50)), float(np.percentile(nus, 99))
+    def pct(samples_ns: list[int], q: float) -> float:
+        return round(float(np.percentile(np.array(samples_ns) / 1e3, q)), 2)
+
+    p50, n50 = pct(cpu_ns["fast"], 50), pct(cpu_ns["naive"], 50)
+    w50, nw50 = pct(wall_ns["fast"], 50), pct(wall_ns["naive"], 50)
     return {
-        "p50_us": round(p50, 2),
-        "p99_us": round(p99, 2),
+        "p50_us": p50,
+        "p99_us": pct(cpu_ns["fast"], 99),
         "speedup_vs_naive": round(n50 / p50, 2),
-        "naive_p50_us": round(n50, 2),
-        "naive_p99_us": round(n99, 2),
+        "naive_p50_us": n50,
+        "naive_p99_us": pct(cpu_ns["naive"], 99),
+        "wall_p50_us": w50,
+        "wall_p99_us": pct(wall_ns["fast"], 99),
+        "wall_speedup_vs_naive": round(nw50 / w50, 2),
+        "naive_wall_p50_us": nw50,
         "max_command_diff_m": float(f"{diff_m:.3g}"),
-        "cycles": len(us),
+        "cycles": len(cpu_ns["fast"]),
         "python": platform.python_version(),
         "machine": platform.processor() or platform.machine(),
         "load_average_1min": round(os.getloadavg()[0], 2),
