@@ -206,6 +206,8 @@ class VFALController:
         self._velocity_gain_per_s = c.contact_velocity_gain_per_s
         self._learn_u_accum = m.learn_online and not c.learn_executed_offset
         self._filter_velocity = m.terminal_velocity is TerminalVelocity.FILTER
+        tau = c.terminal_velocity_smoothing_s
+        self._twist_a = min(1.0, dt / tau) if tau > 0.0 else None  # None: no low-pass
         self._blend_b = (
             min(1.0, self._decision_period_s / c.contact_command_smoothing_s)
             if c.contact_command_smoothing_s > 0.0
@@ -377,11 +379,10 @@ class VFALController:
         """First-order low-pass of the commanded terminal twist (docs/control.md, "Command
         shaping"): the cell's limit stage answers steps of the terminal velocity with
         millimetre reference excursions; a held zero twist stays zero."""
-        tau = self.config.terminal_velocity_smoothing_s
-        if tau <= 0.0:
+        a = self._twist_a
+        if a is None:
             self._twist_f = list(twist)
         else:
-            a = min(1.0, self.config.control_period_s / tau)
             f0, f1, f2, f3, f4, f5 = self._twist_f
             t0, t1, t2, t3, t4, t5 = twist
             self._twist_f = [
