@@ -1,11 +1,23 @@
 """Camera-to-robot calibration with an AprilTag on the tool (eye-to-hand).
 
 The camera is fixed and the tag rides on the tool. For each arm pose ``i`` the robot reports
-``T_base_tool_i`` and the camera sees ``T_camera_tag_i``; the unknowns are ``T_base_camera`` and
-``T_tool_tag``, with ``T_base_tool_i @ T_tool_tag = T_base_camera @ T_camera_tag_i`` (AX = XB).
-OpenCV's hand-eye solver is written for a camera on the gripper; passing the inverse robot
-poses (the base in the tool frame) turns its answer into ``T_base_camera`` (the eye-to-hand
-form in OpenCV's documentation). The tag is tag36h11 from OpenCV's AprilTag dictionary.
+``T_base_tool_i`` and the camera sees the tag's corners; the unknowns are ``T_base_camera``
+(X) and ``T_tool_tag`` (Y), with ``T_base_tool_i @ Y = X @ T_camera_tag_i`` (AX = XB).
+
+Two steps:
+
+1. Hand-eye (:func:`solve_eye_to_hand`): each view's tag pose from its four corners (PnP),
+   then OpenCV's AX = XB solver. OpenCV's solver is written for a camera on the gripper;
+   passing the inverse robot poses (the base in the tool frame) turns its answer into
+   ``T_base_camera`` (the eye-to-hand form in OpenCV's documentation). A single view's tag
+   pose is poor in rotation (a 40 mm tag gives ~0.1 deg), and AX = XB turns rotation errors
+   into translation errors amplified by the lever arm and by the small rotations between
+   poses: this alone gives several millimetres.
+2. Refinement (:func:`refine_eye_to_hand`): X and Y (12 parameters) by nonlinear least
+   squares on the reprojection error of all tag corners in all views, the corners predicted
+   as ``K (X^-1 T_base_tool_i Y) p_j``. The robot's poses are taken as exact (its encoders
+   are far more precise than the camera), so the tag's known displacements between views fix
+   the camera's distance by parallax, not by the tag's apparent size in one view.
 """
 
 from __future__ import annotations
@@ -17,73 +29,65 @@ from pathlib import Path
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
+from vfal.perception.apriltag import TagConfig, tag_pose_from_corners
 from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
+# Residuals beyond this are down-weighted (Huber) [px]: well-detected corners are within
+# 0.1 px, a view with a misdetected corner is off by pixels.
+HUBER_PX = 1.0
 
 
 class CalibrationError(RuntimeError):
-    """Calibration could not be computed (too few views, no tag)."""
+    """Calibration could not be computed (too few views, no tag, bad input)."""
 
 
-@dataclass(frozen=True)
-class TagConfig:
-    """The AprilTag.
+@dataclass(frozen=True, eq=False)
+class EyeToHandResult:
+    """A calibration.
 
     Attributes:
-        tag_id: tag36h11 id.
-        black_square_m: Edge of the tag's black square [m]. The simulated tag's texture is the
-            200 px marker inside a 25 px white margin on a 50 mm face: 40 mm
-            (vfal.sim.cell.tag_texture_png, vfal.sim.mjcf.TAG_SIZE_M).
+        T_base_camera: The camera's optical frame in the robot base frame (refined).
+        T_tool_tag: The tag frame on the tool (refined).
+        T_base_camera_handeye: The hand-eye (AX = XB) solution the refinement started from.
+        reprojection_rms_px: RMS corner reprojection error after refinement [px].
+        views: Views used.
     """
 
-    tag_id: int = 0
-    black_square_m: float = 0.04
+    T_base_camera: Pose
+    T_tool_tag: Pose
+    T_base_camera_handeye: Pose
+    reprojection_rms_px: float
+    views: int
 
-    def __post_init__(self) -> None:
-        if not self.black_square_m > 0:
-            raise ValueError(f"black_square_m must be > 0, got {self.black_square_m}")
+
+def _check_K(K: object) -> FloatArray:
+    Ka = np.asarray(K, dtype=np.float64)
+    if Ka.shape != (3, 3) or not np.all(np.isfinite(Ka)) or Ka[0, 0] <= 0 or Ka[1, 1] <= 0:
+        raise CalibrationError(
+            f"bad K: expected a finite (3, 3) camera matrix, got shape {Ka.shape}"
+        )
+    return Ka
 
 
-def detect_tag(rgb: NDArray[np.uint8], K: FloatArray, tag: TagConfig) -> Pose | None:
-    """The tag's pose in the camera frame, or None when it is not seen.
-
-    The tag frame is OpenCV's for square markers: origin at the centre, x right, y up in the
-    tag's image, z out of the tag towards the viewer.
-    """
-    gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY) if rgb.ndim == 3 else rgb
-    params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    det = cv2.aruco.ArucoDetector(
-        cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), params
-    )
-    corners, ids, _ = det.detectMarkers(gray)
-    if ids is None:
-        return None
-    hit = np.flatnonzero(ids.reshape(-1) == tag.tag_id)
-    if hit.size == 0:
-        return None
-    c = np.asarray(corners[hit[0]], dtype=np.float64).reshape(4, 2)
-    s = tag.black_square_m / 2
-    obj = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]], dtype=np.float64)
-    ok, rvec, tvec = cv2.solvePnP(obj, c, K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-    if not ok:
-        return None
-    rvec, tvec = cv2.solvePnPRefineLM(obj, c, K, None, rvec, tvec)
-    return Pose.from_position_rotvec(tvec.reshape(3), rvec.reshape(3))
+def _check_pairs(n_robot: int, n_camera: int) -> None:
+    if n_robot != n_camera:
+        raise CalibrationError(f"{n_robot} robot poses but {n_camera} tag observations")
+    if n_robot < 3:
+        raise CalibrationError(f"need at least 3 views with the tag, got {n_robot}")
 
 
 def solve_eye_to_hand(T_base_tool: list[Pose], T_camera_tag: list[Pose]) -> Pose:
-    """``T_base_camera`` from paired robot and tag poses (at least 3 with distinct rotations).
+    """``T_base_camera`` from paired robot and tag poses (at least 3 with distinct rotations),
+    by OpenCV's hand-eye solver (Park and Martin).
 
     Raises:
         CalibrationError: With fewer than 3 pairs or mismatched lists.
     """
-    if len(T_base_tool) != len(T_camera_tag):
-        raise CalibrationError(f"{len(T_base_tool)} robot poses but {len(T_camera_tag)} tag poses")
-    if len(T_base_tool) < 3:
-        raise CalibrationError(f"need at least 3 views with the tag, got {len(T_base_tool)}")
+    _check_pairs(len(T_base_tool), len(T_camera_tag))
     inv = [T.inverse() for T in T_base_tool]
     R, t = cv2.calibrateHandEye(
         [T.rotation for T in inv],
@@ -93,6 +97,83 @@ def solve_eye_to_hand(T_base_tool: list[Pose], T_camera_tag: list[Pose]) -> Pose
         method=cv2.CALIB_HAND_EYE_PARK,
     )
     return Pose(np.asarray(t, dtype=np.float64).reshape(3), np.asarray(R, dtype=np.float64))
+
+
+def _perturbed(T: FloatArray, delta: FloatArray) -> FloatArray:
+    """``T @ exp(delta)`` with delta = (rotation vector [rad], translation [m]) in T's frame."""
+    D = np.eye(4)
+    D[:3, :3] = Rotation.from_rotvec(delta[:3]).as_matrix()
+    D[:3, 3] = delta[3:]
+    return T @ D
+
+
+def refine_eye_to_hand(
+    T_base_tool: list[Pose],
+    corners_px: list[FloatArray],
+    K: FloatArray,
+    tag: TagConfig,
+    T_base_camera: Pose,
+    T_tool_tag: Pose,
+) -> tuple[Pose, Pose, float]:
+    """Refines X = ``T_base_camera`` and Y = ``T_tool_tag`` on the corner reprojection error.
+
+    Args:
+        T_base_tool: Robot poses, one per view.
+        corners_px: The tag's corners per view, (4, 2) [px], in the order of
+            :meth:`TagConfig.object_points_m`.
+        K: Camera matrix (3, 3) [px].
+        tag: The tag (its corner coordinates).
+        T_base_camera, T_tool_tag: Starting values (the hand-eye solution).
+
+    Returns:
+        (T_base_camera, T_tool_tag, reprojection RMS [px]).
+    """
+    _check_pairs(len(T_base_tool), len(corners_px))
+    Ka = _check_K(K)
+    obj_h = np.c_[tag.object_points_m(), np.ones(4)].T  # (4, 4): homogeneous corners
+    B = np.array([T.as_matrix() for T in T_base_tool])  # (n, 4, 4)
+    uv = np.array([np.asarray(c, dtype=np.float64).reshape(4, 2) for c in corners_px])
+    X0, Y0 = T_base_camera.as_matrix(), T_tool_tag.as_matrix()
+
+    def residuals(p: FloatArray) -> FloatArray:
+        X = _perturbed(X0, p[:6])
+        Y = _perturbed(Y0, p[6:])
+        X_inv = np.linalg.inv(X)
+        P = (X_inv @ B @ Y @ obj_h)[:, :3, :]  # (n, 3, 4): corners in the camera frame
+        q = np.einsum("ij,njk->nik", Ka, P)
+        return (q[:, :2, :] / q[:, 2:3, :] - uv.transpose(0, 2, 1)).ravel()
+
+    sol = least_squares(residuals, np.zeros(12), loss="huber", f_scale=HUBER_PX, method="trf")
+    rms = float(np.sqrt(np.mean(residuals(sol.x) ** 2)))
+    X = Pose.from_matrix(_perturbed(X0, sol.x[:6]))
+    Y = Pose.from_matrix(_perturbed(Y0, sol.x[6:]))
+    return X, Y, rms
+
+
+def calibrate_eye_to_hand(
+    T_base_tool: list[Pose], corners_px: list[FloatArray], K: FloatArray, tag: TagConfig
+) -> EyeToHandResult:
+    """Hand-eye then refinement (module docstring) from robot poses and the tag's corners.
+
+    Raises:
+        CalibrationError: Fewer than 3 views, mismatched lists, a bad ``K``, or a view whose
+            tag pose cannot be solved.
+    """
+    _check_pairs(len(T_base_tool), len(corners_px))
+    Ka = _check_K(K)
+    T_camera_tag = []
+    for i, c in enumerate(corners_px):
+        T = tag_pose_from_corners(c, Ka, tag)
+        if T is None:
+            raise CalibrationError(f"view {i}: no tag pose from its corners")
+        T_camera_tag.append(T)
+    X0 = solve_eye_to_hand(T_base_tool, T_camera_tag)
+    # The tag on the tool: the mean over views of T_tool_base @ X @ T_camera_tag.
+    Ys = [T_bt.inverse() @ X0 @ T_ct for T_bt, T_ct in zip(T_base_tool, T_camera_tag, strict=True)]
+    R_mean = Rotation.from_matrix(np.array([Y.rotation for Y in Ys])).mean().as_matrix()
+    Y0 = Pose(np.mean([Y.position_m for Y in Ys], axis=0), R_mean)
+    X, Y, rms = refine_eye_to_hand(T_base_tool, corners_px, Ka, tag, X0, Y0)
+    return EyeToHandResult(X, Y, X0, rms, len(T_base_tool))
 
 
 def pose_errors(T: Pose, T_true: Pose) -> tuple[float, float]:
@@ -110,7 +191,10 @@ def write_calibration(path: Path, T_base_camera: Pose, views: int) -> None:
             "quat_wxyz": [float(x) for x in T_base_camera.quat_wxyz()],
         },
         "views": views,
-        "method": "AprilTag tag36h11 on the tool, cv2.calibrateHandEye (Park), eye-to-hand",
+        "method": (
+            "AprilTag tag36h11 on the tool, edge-fitted corners, cv2.calibrateHandEye (Park) "
+            "eye-to-hand, refined on the corner reprojection error"
+        ),
     }
     path.write_text(json.dumps(doc, indent=2) + "\n")
 

@@ -30,18 +30,23 @@ def calibrate_cmd(
 
     try:
         scn = load_scenario(scenario)
-        T, T_true, n = calibrate_sim(scn, views)
+        cal, T_true = calibrate_sim(scn, views)
     except (ScenarioError, CalibrationError) as e:
         typer.echo(f"calibration failed: {e}", err=True)
         raise typer.Exit(code=2) from e
+    T, n = cal.T_base_camera, cal.views
     if out is not None:
         write_calibration(out, T, n)
     dt_mm, dr_deg = pose_errors(T, T_true)
+    dt0_mm, dr0_deg = pose_errors(cal.T_base_camera_handeye, T_true)
     row = {
         "scenario": scn.name,
         "views": n,
         "translation_error_mm": dt_mm,
         "rotation_error_deg": dr_deg,
+        "reprojection_rms_px": cal.reprojection_rms_px,
+        "handeye_only_translation_error_mm": dt0_mm,
+        "handeye_only_rotation_error_deg": dr0_deg,
         "T_base_camera_position_m": [float(x) for x in T.position_m],
         "T_base_camera_quat_wxyz": [float(x) for x in T.quat_wxyz()],
     }

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from vfal.perception.apriltag import TagConfig, detect_tag_corners
 from vfal.perception.calibration import (
     CalibrationError,
-    TagConfig,
-    detect_tag,
+    EyeToHandResult,
+    calibrate_eye_to_hand,
     pose_errors,
-    solve_eye_to_hand,
 )
 from vfal.scenario import Scenario
 from vfal.sim.camera import SimCamera
@@ -38,11 +38,11 @@ def calibration_poses(T_start: Pose, n: int, seed: int = 0) -> list[Pose]:
 
 def calibrate_sim(
     scenario: Scenario, views: int = 15, width_px: int = 1280, height_px: int = 960
-) -> tuple[Pose, Pose, int]:
+) -> tuple[EyeToHandResult, Pose]:
     """Runs a calibration in the simulated cell.
 
     Returns:
-        (T_base_camera estimated, T_base_camera true, views with the tag).
+        (the calibration, the true T_base_camera).
 
     Raises:
         CalibrationError: Too few views saw the tag.
@@ -51,23 +51,22 @@ def calibrate_sim(
     cam = SimCamera(cell, width_px, height_px)
     tag = TagConfig()
     T_start = cell.robot.tool_state().T_base_tool
-    robot_poses, tag_poses = [], []
+    robot_poses, corners = [], []
     for T in calibration_poses(T_start, views, scenario.seed):
         t_end = cell.now_s() + SETTLE_S
         while cell.now_s() < t_end:
             cell.robot.command(T, np.zeros(6))
             cell.sleep_until(cell.now_s() + cell.robot.control_period_s)
         f = cam.capture()
-        T_ct = detect_tag(f.rgb, f.intrinsics.K, tag)
-        if T_ct is not None:
+        c = detect_tag_corners(f.rgb, tag)
+        if c is not None:
             robot_poses.append(cell.robot.tool_state().T_base_tool)
-            tag_poses.append(T_ct)
-    if len(robot_poses) < 3:
-        raise CalibrationError(f"the tag was seen in {len(robot_poses)} of {views} views")
-    T_bc = solve_eye_to_hand(robot_poses, tag_poses)
+            corners.append(c)
     T_true = cam.T_world_camera()
     cam.close()
-    return T_bc, T_true, len(robot_poses)
+    if len(robot_poses) < 3:
+        raise CalibrationError(f"the tag was seen in {len(robot_poses)} of {views} views")
+    return calibrate_eye_to_hand(robot_poses, corners, cam.intrinsics.K, tag), T_true
 
 
 __all__ = ["calibrate_sim", "calibration_poses", "pose_errors"]
