@@ -31,25 +31,73 @@ def test_hidden_points_are_not_visible() -> None:
     assert np.allclose(vis[:, 2], 0.0, atol=1e-9)
 
 
+def _blocked_brute_force(model: CadModel, camera: np.ndarray) -> np.ndarray:
+    """Visibility by testing every front-facing sample's segment against every box."""
+    P, N = model.points_m, model.normals
+    front = np.einsum("ij,ij->i", N, camera - P) > 0
+    O = P + 2e-5 * N  # off the sample's own face, as in CadModel
+    D = camera - O
+    blocked = np.zeros(len(P), dtype=bool)
+    for b in model.boxes:
+        R, t, h = b.T_object_box.rotation, b.T_object_box.position_m, b.half_size_m
+        o, d = (O - t) @ R, D @ R
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (-h - o) / d, (h - o) / d
+        lo = np.where(d == 0, np.where(np.abs(o) <= h, -np.inf, np.inf), np.minimum(t1, t2))
+        hi = np.where(d == 0, np.where(np.abs(o) <= h, np.inf, -np.inf), np.maximum(t1, t2))
+        blocked |= (hi.min(axis=1) >= np.maximum(lo.max(axis=1), 0.0)) & (lo.max(axis=1) <= 1.0)
+    return front & ~blocked
+
+
+def test_visibility_matches_a_brute_force_ray_test() -> None:
+    # A plate with three blocks standing on it, so that blocks hide parts of the plate and
+    # of each other from oblique views.
+    plate = CadBox(np.array([0.06, 0.06, 0.002]), Pose(np.array([0.0, 0.0, -0.002]), np.eye(3)))
+    blocks = tuple(
+        CadBox(np.array([0.01, 0.015, 0.02]), Pose(np.array([x, y, 0.02]), np.eye(3)))
+        for x, y in ((-0.03, 0.0), (0.0, 0.02), (0.03, -0.02))
+    )
+    model = CadModel((plate, *blocks), Pose.identity())
+    rng = np.random.default_rng(4)
+    for _ in range(8):
+        direction = rng.normal(size=3)
+        direction[2] = abs(direction[2]) + 0.2  # above the plate, from grazing to overhead
+        camera = 0.5 * direction / np.linalg.norm(direction)
+        expected = _blocked_brute_force(model, camera)
+        got = model.visible_mask(camera)
+        # The projection test only skips segments that cannot meet a box: the same mask.
+        assert np.array_equal(got, expected)
+        assert (
+            0
+            < got.sum()
+            < np.count_nonzero(np.einsum("ij,ij->i", model.normals, camera - model.points_m) > 0)
+        )  # something is hidden, something seen
+
+
 def test_gicp_recovers_a_known_transform() -> None:
-    rng = np.random.default_rng(3)
     model = _model()
     est = CadPoseEstimator(model)
     T_true = Pose.from_position_rotvec([0.01, -0.05, 0.6], [2.3, 0.2, -0.1])
     c_obj = T_true.inverse().position_m
     pts_obj = model.visible_points(c_obj)
-    # 0.5 mm depth-like noise: about the simulated camera's at 0.6 m.
-    pts = T_true.apply(pts_obj) + rng.normal(0.0, 0.0005, pts_obj.shape)
     # Start 8 mm and 4 degrees off, inside the coarse pass's capture range (12 mm).
     T0 = T_true @ Pose.from_position_rotvec([0.006, -0.005, 0.003], np.radians([3.0, -2.0, 1.5]))
-    vm = est._visible_for(T0)
-    fit = est._refine(pts, T0, vm)
-    dp = np.linalg.norm(fit.T_camera_object.position_m - T_true.position_m)
-    dR = fit.T_camera_object.rotation.T @ T_true.rotation
-    ang = np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))
-    # Noise of 0.5 mm over ~2000 points leaves well under 0.3 mm and 0.2 deg.
-    assert dp < 3e-4 and ang < 0.2
-    assert fit.score > 0.95
+    dps, angs = [], []
+    for seed in range(3, 9):
+        rng = np.random.default_rng(seed)
+        # 0.5 mm depth-like noise: about the simulated camera's at 0.6 m.
+        pts = T_true.apply(pts_obj) + rng.normal(0.0, 0.0005, pts_obj.shape)
+        fit = est._refine(pts, T0, est._visible_for(T0))
+        dps.append(np.linalg.norm(fit.T_camera_object.position_m - T_true.position_m))
+        dR = fit.T_camera_object.rotation.T @ T_true.rotation
+        angs.append(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))))
+        assert fit.score > 0.95
+    # Over the noise draws: positions within 0.1-0.2 mm; the rotation about the plate's
+    # normal rests on the small side faces in view and is the loosest (measured 0.01-0.36 deg
+    # over these seeds, with the 3 mm voxel as with the 5 mm one), so the bound is on the
+    # median, with the worst draw kept under the 0.5 deg tracking goal.
+    assert max(dps) < 3e-4
+    assert np.median(angs) < 0.2 and max(angs) < 0.5
 
 
 @pytest.mark.parametrize(

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import small_gicp  # no stubs shipped
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from vfal.perception.cad_model import CadModel
@@ -44,14 +45,26 @@ class CadEstimatorConfig:
     """Parameters of :class:`CadPoseEstimator`. Lengths in metres.
 
     Attributes:
-        voxel_m: Downsampling voxel of the measured cloud [m]; 3 mm keeps a tracking step
-            under 25 ms at 640x480 and is under the 1 mm goal's noise floor after averaging.
+        voxel_m: Downsampling voxel of the measured cloud for GICP [m]. GICP's cost grows
+            with the source points (0.65 us per point and iteration, measured); 5 mm leaves
+            ~650-850 points of the base and errors of 0.05 mm median, 0.1-0.25 mm p95 on the
+            1D benchmark, 20 times under the 1 mm goal (3 mm: 0.03/0.06-0.16 mm with three
+            times the points; 6 mm: 0.19/0.62 mm at 320x240, where the base spans few voxels).
         segment_band_m: Measured points within this distance of the model at the prediction
             belong to the object [m]; covers 20 Hz motion at 0.2 m/s with margin.
         coarse_correspondence_m: Correspondence radius of the first GICP pass [m].
         fine_correspondence_m: Correspondence radius of the second pass [m]: about three times
             the depth noise (0.9 mm at 0.65 m).
-        max_iterations: GICP iterations per pass.
+        max_iterations: GICP iterations per pass at (re)initialisation.
+        track_max_iterations: GICP iterations when tracking from a prediction. Most steps
+            converge in 1-2; a third of them at 640x480 otherwise run to any limit, sliding
+            the cloud along a face by less than the tolerance per iteration, which
+            ``_centre_weak_axes`` recentres anyway: on the 1D benchmark 3, 5 and 10 give the
+            same errors to 0.001 mm.
+        rotation_epsilon_deg: GICP stops when an iteration turns less than this [deg]; ten
+            times under the 0.5 deg goal.
+        translation_epsilon_m: And moves less than this [m]; twenty times under the 1 mm
+            goal (1e-5 m ran many tracking steps to the iteration limit for nothing).
         fine_registration: small_gicp's method for the fine pass: "GICP" (default) or
             "ICP" (point to point: pulls along flat faces through the boundaries, but slower).
         inlier_distance_m: A point within this of the model is an inlier for the score [m].
@@ -78,11 +91,14 @@ class CadEstimatorConfig:
         segmentation: The model-free segmentation used at global initialisation.
     """
 
-    voxel_m: float = 0.003
+    voxel_m: float = 0.005
     segment_band_m: float = 0.012
     coarse_correspondence_m: float = 0.012
     fine_correspondence_m: float = 0.003
     max_iterations: int = 20
+    track_max_iterations: int = 5
+    rotation_epsilon_deg: float = 0.05
+    translation_epsilon_m: float = 5e-5
     fine_registration: str = "GICP"
     inlier_distance_m: float = 0.003
     min_score: float = 0.75
@@ -111,6 +127,8 @@ class CadEstimatorConfig:
             "visibility_refresh_m",
             "visibility_refresh_deg",
             "init_yaw_step_deg",
+            "rotation_epsilon_deg",
+            "translation_epsilon_m",
         ):
             v = getattr(self, name)
             if not v > 0:
@@ -119,8 +137,12 @@ class CadEstimatorConfig:
             v = getattr(self, name)
             if not 0 <= v <= 1:
                 raise ValueError(f"CadEstimatorConfig.{name} must be in [0, 1], got {v}")
-        if self.max_iterations < 1 or self.min_points < 6:
-            raise ValueError("CadEstimatorConfig: max_iterations >= 1 and min_points >= 6")
+        if self.max_iterations < 1 or self.track_max_iterations < 1 or self.min_points < 6:
+            raise ValueError(
+                "CadEstimatorConfig: max_iterations >= 1, track_max_iterations >= 1 and "
+                f"min_points >= 6, got {self.max_iterations}, {self.track_max_iterations}, "
+                f"{self.min_points}"
+            )
 
 
 @dataclass
@@ -144,6 +166,11 @@ class _VisibleModel:
         self.cloud = small_gicp.PointCloud(self.points_m)
         self.tree = small_gicp.KdTree(self.cloud)
         small_gicp.estimate_covariances(self.cloud, self.tree, num_neighbors=10)
+        # Distance queries with an upper bound (segmentation, scoring): a query far from the
+        # model stops as soon as no point can be within the bound, where an unbounded search
+        # explores much of the tree (the background in the region of interest is mostly
+        # 50-300 mm from the model: 7 times slower).
+        self.kd = cKDTree(self.points_m) if len(self.points_m) else None
         self.T_camera_object = T_camera_object
         # Object axes along which fewer than 5 % of the visible samples face: ICP cannot fix
         # them from the surfaces, only from the silhouette.
@@ -152,6 +179,19 @@ class _VisibleModel:
         self.weak = along < 0.05
         self.extent_lo = self.points_m.min(axis=0) if len(self.points_m) else np.zeros(3)
         self.extent_hi = self.points_m.max(axis=0) if len(self.points_m) else np.zeros(3)
+
+    def distances_m(self, p_obj: FloatArray, bound_m: float) -> FloatArray:
+        """Distance of each point (N, 3) (object frame) to the nearest visible sample [m]; inf
+        for those farther than ``bound_m``."""
+        out = np.full(len(p_obj), np.inf)
+        if self.kd is None or len(p_obj) == 0:
+            return out
+        # Outside the samples' bounding box grown by the bound no sample is within the bound:
+        # a cheap test that spares the tree the background (the table around the base).
+        inside = np.all((p_obj > self.extent_lo - bound_m) & (p_obj < self.extent_hi + bound_m), 1)
+        d, _ = self.kd.query(p_obj[inside], distance_upper_bound=bound_m)
+        out[inside] = d
+        return out
 
 
 class CadPoseEstimator:
@@ -263,14 +303,16 @@ class CadPoseEstimator:
         if len(pts) < cfg.min_points:
             return None, f"too few object points ({len(pts)} < {cfg.min_points})"
         # From a good prediction one fine pass suffices (the coarse one is for initialisation).
-        fit = self._refine(pts, T_pred, vm, coarse=False)
+        fit = self._refine(pts, T_pred, vm, coarse=False, max_iterations=cfg.track_max_iterations)
         step = float(np.linalg.norm(fit.T_camera_object.position_m - T_pred.position_m))
         if step > cfg.max_step_m:
             return fit, f"pose jumped {step * 1e3:.1f} mm from the prediction"
         # The visible set follows the refined pose; re-fit once if it changed.
         vm2 = self._visible_for(fit.T_camera_object)
         if vm2 is not vm:
-            fit = self._refine(pts, fit.T_camera_object, vm2, coarse=False)
+            fit = self._refine(
+                pts, fit.T_camera_object, vm2, coarse=False, max_iterations=cfg.track_max_iterations
+            )
         return fit, self._gate(fit)
 
     def _segment(
@@ -324,8 +366,7 @@ class CadPoseEstimator:
         if len(pts) == 0:
             return pts, 0.0
         p_obj = (pts - T.position_m) @ T.rotation
-        _, sq = vm.tree.batch_nearest_neighbor_search(p_obj)
-        near = np.sqrt(np.asarray(sq, dtype=np.float64).reshape(-1)) < cfg.segment_band_m
+        near = vm.distances_m(p_obj, cfg.segment_band_m) < cfg.segment_band_m
         cells_seen = np.unique(
             (vs[near] // cell_px).astype(np.int64) * 100000 + us[near] // cell_px
         )
@@ -335,7 +376,12 @@ class CadPoseEstimator:
         return pts[near], frac
 
     def _refine(
-        self, pts: FloatArray, T_init: Pose, vm: _VisibleModel, coarse: bool = True
+        self,
+        pts: FloatArray,
+        T_init: Pose,
+        vm: _VisibleModel,
+        coarse: bool = True,
+        max_iterations: int | None = None,
     ) -> _Fit:
         cfg = self.config
         src, _src_tree = small_gicp.preprocess_points(pts, cfg.voxel_m, num_neighbors=10)
@@ -354,16 +400,15 @@ class CadPoseEstimator:
                 init_T_target_source=T_oc,
                 registration_type=kind,
                 max_correspondence_distance=radius,
-                max_iterations=cfg.max_iterations,
-                rotation_epsilon=np.radians(0.01),
-                translation_epsilon=1e-5,
+                max_iterations=max_iterations or cfg.max_iterations,
+                rotation_epsilon=np.radians(cfg.rotation_epsilon_deg),
+                translation_epsilon=cfg.translation_epsilon_m,
             )
             T_oc = np.asarray(res.T_target_source)
         T_co = self._centre_weak_axes(pts, Pose.from_matrix(T_oc).inverse(), vm)
         # Score on the full-resolution points: the fraction on the model and their RMSE.
         p_obj = (pts - T_co.position_m) @ T_co.rotation
-        _, sq = vm.tree.batch_nearest_neighbor_search(p_obj)
-        dist = np.sqrt(np.asarray(sq, dtype=np.float64).reshape(-1))
+        dist = vm.distances_m(p_obj, cfg.inlier_distance_m)
         inl = dist < cfg.inlier_distance_m
         score = float(np.mean(inl)) if len(dist) else 0.0
         rmse = float(np.sqrt(np.mean(dist[inl] ** 2))) if np.any(inl) else float("inf")

@@ -96,7 +96,11 @@ class CadModel:
         return self.points_m[self.visible_mask(camera_in_object_m)]
 
     def visible_mask(self, camera_in_object_m: FloatArray) -> NDArray[np.bool_]:
-        """Front-facing samples whose line of sight to the camera no box blocks, (N,) bool."""
+        """Front-facing samples whose line of sight to the camera no box blocks, (N,) bool.
+
+        Each sample's segment to the camera is tested against the boxes by slabs, but only
+        against the boxes it can meet (:class:`_SightLines`): the same mask as testing all.
+        """
         c = np.asarray(camera_in_object_m, dtype=np.float64)
         P, N = self.points_m, self.normals
         front = np.einsum("ij,ij->i", N, c - P) > 0
@@ -104,30 +108,81 @@ class CadModel:
         O = P[idx] + 2 * _TOUCH_M * N[idx]
         D = c - O
         blocked = np.zeros(len(idx), dtype=bool)
-        seg_len2 = np.einsum("ij,ij->i", D, D)
+        sight = _SightLines(c, O) if len(idx) else None
         for b in self.boxes:
             R, t, h = b.T_object_box.rotation, b.T_object_box.position_m, b.half_size_m
-            # Only segments passing within the box's circumradius can hit it.
-            s = np.clip(np.einsum("ij,ij->i", t - O, D) / seg_len2, 0.0, 1.0)
-            closest = O + s[:, None] * D - t
-            near = np.flatnonzero(np.einsum("ij,ij->i", closest, closest) <= h @ h)
-            if near.size == 0:
+            cand = sight.through(b) if sight is not None else None
+            if cand is None:
+                # Only segments passing within the box's circumradius can hit it.
+                s = np.clip(np.einsum("ij,ij->i", t - O, D) / np.einsum("ij,ij->i", D, D), 0, 1)
+                closest = O + s[:, None] * D - t
+                cand = np.flatnonzero(np.einsum("ij,ij->i", closest, closest) <= h @ h)
+            if cand.size == 0:
                 continue
-            o = (O[near] - t) @ R
-            d = D[near] @ R
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t1 = (-h - o) / d
-                t2 = (h - o) / d
-            lo = np.nanmax(np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2)), axis=1)
-            hi = np.nanmin(np.where(np.isnan(t1), np.inf, np.maximum(t1, t2)), axis=1)
-            # A ray parallel to a slab misses the box unless it starts inside that slab.
-            parallel = d == 0
-            outside_slab = parallel & (np.abs(o) > h)
-            hit = (hi >= np.maximum(lo, 0.0)) & (lo <= 1.0) & ~np.any(outside_slab, axis=1)
-            blocked[near] |= hit
+            o = (O[cand] - t) @ R
+            d = D[cand] @ R
+            # A segment parallel to a slab gets a tiny direction instead of 0: its entry and
+            # exit parameters are then huge with opposite signs when it starts inside the slab
+            # (no constraint) and huge with the same sign when outside (a miss), without NaNs.
+            d[d == 0.0] = 1e-30
+            t1 = (-h - o) / d
+            t2 = (h - o) / d
+            lo = np.minimum(t1, t2).max(axis=1)
+            hi = np.maximum(t1, t2).min(axis=1)
+            blocked[cand] |= (hi >= np.maximum(lo, 0.0)) & (lo <= 1.0)
         mask = np.zeros(len(P), dtype=bool)
         mask[idx[~blocked]] = True
         return mask
+
+
+class _SightLines:
+    """Lines of sight from sample points to a camera, indexed by their central projection.
+
+    A segment from a sample to the camera can only meet a box if the sample's projection from
+    the camera (onto a plane across the mean line of sight) falls inside the box's projection,
+    hence inside the bounding rectangle of its corners' projections. With the samples sorted by
+    one projected coordinate, a box's candidates are a contiguous run, filtered on the other:
+    a few hundred of ~10^4 samples for a small box.
+    """
+
+    _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+
+    def __init__(self, camera: FloatArray, starts: FloatArray):
+        self.c = camera
+        w = np.mean(starts, axis=0) - camera
+        w /= np.linalg.norm(w)
+        u = np.cross(w, [1.0, 0.0, 0.0] if abs(w[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        self.basis = np.array([u, np.cross(w, u), w])
+        self.ab = self._project(starts)
+        if self.ab is not None:
+            self.order = np.argsort(self.ab[:, 0])
+            self.a_sorted = self.ab[self.order, 0]
+
+    def _project(self, Q: FloatArray) -> FloatArray | None:
+        q = (Q - self.c) @ self.basis.T
+        if np.any(q[:, 2] <= _TOUCH_M):
+            return None  # a point beside or behind the camera: no central projection
+        out: FloatArray = q[:, :2] / q[:, 2:3]
+        return out
+
+    def through(self, b: CadBox) -> NDArray[np.intp] | None:
+        """Indices of the samples whose segment may meet box ``b``; None when the projection
+        does not apply (the camera is among the samples or the box)."""
+        if self.ab is None:
+            return None
+        R, t = b.T_object_box.rotation, b.T_object_box.position_m
+        box_ab = self._project((self._CORNERS * b.half_size_m) @ R.T + t)
+        if box_ab is None:
+            return None
+        lo = box_ab.min(axis=0) - 1e-9  # rounding margin: a sample on the rectangle's edge
+        hi = box_ab.max(axis=0) + 1e-9
+        i0 = int(np.searchsorted(self.a_sorted, lo[0], side="left"))
+        i1 = int(np.searchsorted(self.a_sorted, hi[0], side="right"))
+        sel = self.order[i0:i1]
+        b_sel = self.ab[sel, 1]
+        out: NDArray[np.intp] = sel[(b_sel >= lo[1]) & (b_sel <= hi[1])]
+        return out
 
 
 def _sample_box(b: CadBox, spacing_m: float) -> tuple[FloatArray, FloatArray]:
