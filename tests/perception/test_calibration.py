@@ -56,6 +56,10 @@ def test_edge_fitted_corners_are_unbiased_on_an_exactly_rendered_tag() -> None:
         img = _tag_image(T_ct, tag)
         c = detect_tag_corners(img, tag)
         assert c is not None
+        # The same image as RGB and RGBA: the same grey levels, the same corners.
+        rgba = np.dstack([img, img, img, np.full_like(img, 255)])
+        assert np.allclose(detect_tag_corners(rgba[:, :, :3], tag), c)
+        assert np.allclose(detect_tag_corners(rgba, tag), c)
         P = T_ct.apply(tag.object_points_m())
         truth = (P @ K_SIM.T)[:, :2] / P[:, 2:3]
         errs.append(np.linalg.norm(c - truth, axis=1))
@@ -133,7 +137,10 @@ def test_too_few_views_bad_K_and_no_tag_are_errors_not_crashes() -> None:
         calibrate_eye_to_hand(robot, corners[:3], K_SIM, tag)
     blank = np.full((120, 160, 3), 128, np.uint8)
     assert detect_tag(blank, np.diag([100.0, 100.0, 1.0]), TagConfig()) is None
+    # Images the detector cannot read are "no tag", not an OpenCV exception.
     assert detect_tag_corners(np.zeros((0, 0), np.uint8), TagConfig()) is None
+    assert detect_tag_corners(np.zeros((120, 160, 3), np.float32), TagConfig()) is None
+    assert detect_tag_corners(np.zeros((120, 160, 2), np.uint8), TagConfig()) is None
 
 
 @pytest.mark.render

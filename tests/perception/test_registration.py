@@ -106,6 +106,8 @@ def test_gicp_recovers_a_known_transform() -> None:
         (np.eye(2), np.ones((4, 4)), "bad K"),
         (np.diag([100.0, 100.0, 1.0]), np.zeros((0, 0)), "bad depth"),
         (np.diag([100.0, 100.0, 1.0]), np.full((4, 4), np.nan), "no valid depth"),
+        (np.diag([100.0, 100.0, 1.0]), np.full((4, 4), np.inf), "no valid depth"),
+        (np.full((3, 3), np.nan), np.ones((4, 4)), "bad K"),
     ],
 )
 def test_bad_frames_give_a_reason(K: np.ndarray, depth: np.ndarray, reason: str) -> None:

@@ -96,16 +96,26 @@ class TagConfig:
 _DICTIONARY = cv2.aruco.DICT_APRILTAG_36h11
 
 
-def _gray(rgb: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    im = np.ascontiguousarray(rgb)
-    return np.asarray(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY) if im.ndim == 3 else im)
+def _gray(image: object) -> NDArray[np.uint8] | None:
+    """Grey levels of an (H, W) grey, (H, W, 3) RGB or (H, W, 4) RGBA uint8 image; None for
+    anything else."""
+    im = np.ascontiguousarray(image)
+    if im.dtype != np.uint8 or im.size == 0:
+        return None
+    if im.ndim == 2:
+        return im
+    if im.ndim == 3 and im.shape[2] in (3, 4):
+        code = cv2.COLOR_RGB2GRAY if im.shape[2] == 3 else cv2.COLOR_RGBA2GRAY
+        return np.asarray(cv2.cvtColor(im, code))
+    return None
 
 
 def detect_tag_corners(rgb: NDArray[np.uint8], tag: TagConfig) -> FloatArray | None:
     """The tag's four outer corners in the image, (4, 2) [px] (pixel centres at integers), in
-    the order of :meth:`TagConfig.object_points_m`; None when the tag is not seen."""
+    the order of :meth:`TagConfig.object_points_m`; None when the tag is not seen or the image
+    is not an 8-bit grey, RGB or RGBA one."""
     gray = _gray(rgb)
-    if gray.ndim != 2 or gray.size == 0:
+    if gray is None:
         return None
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
