@@ -7,11 +7,11 @@ losses over unoccluded frames; the top-level figures are the worse of the resolu
 the fitted fast-estimator parameters (position_noise_mm: per-axis std of the error;
 rotation_noise_deg; latency_s: median step).
 
-The 1D base (default) drives on at 40 mm/s along the camera's axis, so it stays a sensible
-target for ~200 frames (10 s, 0.4 m); the long false-loss check uses the hand-pushed 2D base,
-which wanders within 80 mm of its start:
+The 1D base (default) drives on at 40 mm/s towards the camera and starts to leave the bottom
+of the image after ~7 s (150 frames at 20 Hz), so its runs are 100 frames; the long
+false-loss check uses the hand-pushed 2D base, which wanders within 80 mm of its start:
 
-    MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/perception.py --json --frames 200
+    MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/perception.py --json --frames 100
     MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/perception.py --json --frames 1000 \
         --scenario 2d_human --resolutions 320x240
 """
@@ -108,7 +108,9 @@ def run(scenario: str, width: int, height: int, frames: int) -> dict[str, Any]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", action="store_true", help="Print one JSON object.")
-    ap.add_argument("--frames", type=int, default=200, help="Unoccluded frames (issue: 1000).")
+    ap.add_argument(
+        "--frames", type=int, default=100, help="Unoccluded frames (1D base: at most ~140)."
+    )
     ap.add_argument("--resolutions", default="320x240,640x480")
     ap.add_argument("--scenario", default="1d", help="Built-in scenario with a moving base.")
     a = ap.parse_args()

@@ -74,6 +74,18 @@ def test_visibility_matches_a_brute_force_ray_test() -> None:
         )  # something is hidden, something seen
 
 
+def test_a_side_face_seen_edge_on_leaves_its_axis_weak() -> None:
+    # A 120 x 40 x 20 mm block: from a camera 5 deg off the plane of its +x face, that face
+    # holds 10 % of the visible samples but 1.2 % of the visible area (under the 5 % of
+    # CadPoseEstimator); from 30 deg off, 9 %.
+    model = CadModel((CadBox(np.array([0.06, 0.02, 0.01]), Pose.identity()),), Pose.identity())
+    est = CadPoseEstimator(model)
+    edge_on = est._visible_for(Pose(np.array([0.10, -0.3, 0.4]), np.eye(3)).inverse())
+    assert edge_on.weak[0] and not edge_on.weak[1] and not edge_on.weak[2]
+    oblique = est._visible_for(Pose(np.array([0.35, -0.3, 0.4]), np.eye(3)).inverse())
+    assert not np.any(oblique.weak)
+
+
 def test_gicp_recovers_a_known_transform() -> None:
     model = _model()
     est = CadPoseEstimator(model)
@@ -92,9 +104,9 @@ def test_gicp_recovers_a_known_transform() -> None:
         dR = fit.T_camera_object.rotation.T @ T_true.rotation
         angs.append(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))))
         assert fit.score > 0.95
-    # Over the noise draws: positions within 0.1-0.2 mm; the rotation about the plate's
-    # normal rests on the small side faces in view and is the loosest (measured 0.01-0.36 deg
-    # over these seeds, with the 3 mm voxel as with the 5 mm one), so the bound is on the
+    # Over the noise draws: positions within 0.03-0.2 mm; the rotation about the plate's
+    # normal rests on the small side faces in view and is the loosest (measured 0.01-0.18 deg
+    # over these seeds, and up to 0.36 deg with a GICP fine pass), so the bound is on the
     # median, with the worst draw kept under the 0.5 deg tracking goal.
     assert max(dps) < 3e-4
     assert np.median(angs) < 0.2 and max(angs) < 0.5

@@ -45,11 +45,11 @@ class CadEstimatorConfig:
     """Parameters of :class:`CadPoseEstimator`. Lengths in metres.
 
     Attributes:
-        voxel_m: Downsampling voxel of the measured cloud for GICP [m]. GICP's cost grows
-            with the source points (0.65 us per point and iteration, measured); 5 mm leaves
-            ~650-850 points of the base and errors of 0.05 mm median, 0.1-0.25 mm p95 on the
-            1D benchmark, 20 times under the 1 mm goal (3 mm: 0.03/0.06-0.16 mm with three
-            times the points; 6 mm: 0.19/0.62 mm at 320x240, where the base spans few voxels).
+        voxel_m: Downsampling voxel of the measured cloud for registration [m]. The cost
+            grows with the points (0.65 us per point and iteration, measured), but the bore
+            is what fixes the base along its long axis when no side face is in view, and a
+            coarser voxel averages it away: on the 2D base at 640x480, 4 and 5 mm let the
+            estimate slide 6-20 mm along that axis where 3 mm stays within 3 mm.
         segment_band_m: Measured points within this distance of the model at the prediction
             belong to the object [m]; covers 20 Hz motion at 0.2 m/s with margin.
         coarse_correspondence_m: Correspondence radius of the first GICP pass [m].
@@ -65,8 +65,11 @@ class CadEstimatorConfig:
             times under the 0.5 deg goal.
         translation_epsilon_m: And moves less than this [m]; twenty times under the 1 mm
             goal (1e-5 m ran many tracking steps to the iteration limit for nothing).
-        fine_registration: small_gicp's method for the fine pass: "GICP" (default) or
-            "ICP" (point to point: pulls along flat faces through the boundaries, but slower).
+        fine_registration: small_gicp's method for the fine pass, the only one when
+            tracking: "PLANE_ICP" (default: point to plane against the model's normals; the
+            measured cloud needs no covariances, a third of the step's cost with GICP, and the
+            errors are the same on the 1D benchmark), "GICP" or "ICP" (point to point:
+            pulls along flat faces through the boundaries, and slower).
         inlier_distance_m: A point within this of the model is an inlier for the score [m].
         min_score: Lost below this inlier fraction; a good fit scores over 0.9 (measured in
             tests/perception), a wrong one under 0.6.
@@ -91,7 +94,7 @@ class CadEstimatorConfig:
         segmentation: The model-free segmentation used at global initialisation.
     """
 
-    voxel_m: float = 0.005
+    voxel_m: float = 0.003
     segment_band_m: float = 0.012
     coarse_correspondence_m: float = 0.012
     fine_correspondence_m: float = 0.003
@@ -99,7 +102,7 @@ class CadEstimatorConfig:
     track_max_iterations: int = 5
     rotation_epsilon_deg: float = 0.05
     translation_epsilon_m: float = 5e-5
-    fine_registration: str = "GICP"
+    fine_registration: str = "PLANE_ICP"
     inlier_distance_m: float = 0.003
     min_score: float = 0.75
     max_rmse_m: float = 0.0025
@@ -133,6 +136,11 @@ class CadEstimatorConfig:
             v = getattr(self, name)
             if not v > 0:
                 raise ValueError(f"CadEstimatorConfig.{name} must be > 0, got {v}")
+        if self.fine_registration not in ("PLANE_ICP", "GICP", "ICP"):
+            raise ValueError(
+                "CadEstimatorConfig.fine_registration must be PLANE_ICP, GICP or ICP, "
+                f"got {self.fine_registration!r}"
+            )
         for name in ("min_score", "min_visible_fraction", "min_colour_fraction"):
             v = getattr(self, name)
             if not 0 <= v <= 1:
@@ -165,17 +173,26 @@ class _VisibleModel:
         self.points_m = model.points_m[mask]
         self.cloud = small_gicp.PointCloud(self.points_m)
         self.tree = small_gicp.KdTree(self.cloud)
-        small_gicp.estimate_covariances(self.cloud, self.tree, num_neighbors=10)
+        # Normals for point-to-plane passes, covariances for GICP passes.
+        small_gicp.estimate_normals_covariances(self.cloud, self.tree, num_neighbors=10)
         # Distance queries with an upper bound (segmentation, scoring): a query far from the
         # model stops as soon as no point can be within the bound, where an unbounded search
         # explores much of the tree (the background in the region of interest is mostly
         # 50-300 mm from the model: 7 times slower).
         self.kd = cKDTree(self.points_m) if len(self.points_m) else None
         self.T_camera_object = T_camera_object
-        # Object axes along which fewer than 5 % of the visible samples face: ICP cannot fix
-        # them from the surfaces, only from the silhouette.
+        # Object axes along which faces make up under 5 % of the visible area as the camera
+        # sees it (each sample weighted by the cosine between its normal and the line of
+        # sight, so a side face seen edge-on counts little): ICP cannot fix them from the
+        # surfaces, only from the silhouette.
         normals = model.normals[mask]
-        along = np.mean(np.abs(normals) > 0.5, axis=0) if len(normals) else np.ones(3)
+        if len(normals):
+            sight = c_obj - self.points_m
+            sight /= np.linalg.norm(sight, axis=1, keepdims=True)
+            w = np.abs(np.einsum("ij,ij->i", normals, sight))
+            along = (w @ (np.abs(normals) > 0.5)) / max(float(w.sum()), 1e-12)
+        else:
+            along = np.ones(3)
         self.weak = along < 0.05
         self.extent_lo = self.points_m.min(axis=0) if len(self.points_m) else np.zeros(3)
         self.extent_hi = self.points_m.max(axis=0) if len(self.points_m) else np.zeros(3)
@@ -384,7 +401,11 @@ class CadPoseEstimator:
         max_iterations: int | None = None,
     ) -> _Fit:
         cfg = self.config
-        src, _src_tree = small_gicp.preprocess_points(pts, cfg.voxel_m, num_neighbors=10)
+        if coarse or cfg.fine_registration == "GICP":
+            src, _src_tree = small_gicp.preprocess_points(pts, cfg.voxel_m, num_neighbors=10)
+        else:
+            # Point-to-plane and point-to-point use only the model's normals and tree.
+            src = small_gicp.voxelgrid_sampling(pts, cfg.voxel_m)
         T_oc = T_init.inverse().as_matrix()
         radii = (
             (cfg.coarse_correspondence_m, cfg.fine_correspondence_m)
