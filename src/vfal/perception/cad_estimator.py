@@ -1,8 +1,9 @@
 """CAD-based pose estimation and tracking on RGB-D frames (CPU, small_gicp).
 
-Registration aligns the camera's point cloud of the object to the visible part of the CAD
-model with generalised ICP (GICP, Segal et al. 2009, as implemented by small_gicp), coarse
-(correspondences within the segmentation band) then fine. Per frame:
+Registration aligns the camera's point cloud of the object, downsampled on a voxel grid, to
+the visible part of the CAD model with small_gicp: at initialisation generalised ICP (GICP,
+Segal et al. 2009) with correspondences within the segmentation band, then a fine pass; when
+tracking only the fine pass, point to plane against the model's normals by default. Per frame:
 
 1. predict the pose (constant velocity from the last two good estimates);
 2. segment by the model: the pixels near the model's projection whose 3D point lies within
@@ -10,8 +11,9 @@ model with generalised ICP (GICP, Segal et al. 2009, as implemented by small_gic
    at registration (the RGB-side check: an occluder of another colour is not the object);
 3. occlusion check: the segmented area against the area the model should cover at the
    prediction; under ``min_visible_fraction`` the frame is lost ("occluded");
-4. GICP from the prediction, then gating: the fraction of segmented points within
-   ``inlier_distance_m`` of the model (the score) and their RMSE; a failed gate is lost.
+4. registration from the prediction, centring along axes no visible face constrains, then
+   gating: the fraction of segmented points within ``inlier_distance_m`` of the model (the
+   score) and their RMSE; a failed gate is lost.
 
 When lost, the next frame first tries the last good pose, then a global initialisation from the
 model-free segmentation (:mod:`vfal.perception.segmentation`) and a set of orientation
@@ -56,20 +58,19 @@ class CadEstimatorConfig:
         fine_correspondence_m: Correspondence radius of the second pass [m]: about three times
             the depth noise (0.9 mm at 0.65 m).
         max_iterations: GICP iterations per pass at (re)initialisation.
-        track_max_iterations: GICP iterations when tracking from a prediction. Most steps
-            converge in 1-2; a third of them at 640x480 otherwise run to any limit, sliding
-            the cloud along a face by less than the tolerance per iteration, which
-            ``_centre_weak_axes`` recentres anyway: on the 1D benchmark 3, 5 and 10 give the
-            same errors to 0.001 mm.
+        track_max_iterations: Iterations of the tracking pass, from a good prediction. Many
+            steps would run to any limit, sliding the cloud along a face by less than the
+            tolerance per iteration, which ``_centre_weak_axes`` recentres anyway: on the 1D
+            and 2D benchmark frames 3, 5 and 10 give the same errors to 0.001 mm.
         rotation_epsilon_deg: GICP stops when an iteration turns less than this [deg]; ten
             times under the 0.5 deg goal.
         translation_epsilon_m: And moves less than this [m]; twenty times under the 1 mm
             goal (1e-5 m ran many tracking steps to the iteration limit for nothing).
         fine_registration: small_gicp's method for the fine pass, the only one when
             tracking: "PLANE_ICP" (default: point to plane against the model's normals; the
-            measured cloud needs no covariances, a third of the step's cost with GICP, and the
-            errors are the same on the 1D benchmark), "GICP" or "ICP" (point to point:
-            pulls along flat faces through the boundaries, and slower).
+            measured cloud needs no covariances, which saves ~3 ms of a 12-13 ms GICP step,
+            with the same errors on the 1D and 2D benchmark frames), "GICP" or "ICP" (point
+            to point: pulls along flat faces through the boundaries, and slower).
         inlier_distance_m: A point within this of the model is an inlier for the score [m].
         min_score: Lost below this inlier fraction; a good fit scores over 0.9 (measured in
             tests/perception), a wrong one under 0.6.
