@@ -36,6 +36,16 @@ def test_wilson_interval_is_symmetric_under_k_to_n_minus_k() -> None:
             assert a.low == pytest.approx(1 - b.high, abs=1e-12)
 
 
+def test_wilson_interval_contains_the_observed_rate() -> None:
+    # The Wilson interval contains p_hat; the computed ends must too, exactly (a few ulps past
+    # it at k = 0 or k = n made the report's error bars negative at n = 100).
+    for n in range(1, 301):
+        for k in range(n + 1):
+            ci = wilson_interval(k, n)
+            assert ci is not None
+            assert 0.0 <= ci.low <= k / n <= ci.high <= 1.0
+
+
 def test_wilson_interval_edge_cases() -> None:
     assert wilson_interval(0, 0) is None
     with pytest.raises(ValueError, match="successes"):

@@ -44,7 +44,9 @@ def wilson_interval(successes: int, n: int, z: float = Z_95) -> Interval | None:
     denom = 1.0 + z2 / n
     centre = (p + z2 / (2 * n)) / denom
     half = z / denom * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return Interval(max(0.0, centre - half), min(1.0, centre + half))
+    # The interval contains p_hat exactly; at k = 0 (k = n) rounding can put the computed end
+    # a few ulps past it, which downstream error bars read as a negative length.
+    return Interval(min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half)))
 
 
 class Spread(NamedTuple):
