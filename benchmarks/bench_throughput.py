@@ -34,9 +34,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from vfal.experiments.runner import resolve_tables, run_sweep
+from vfal.experiments.tables import TableDef
 
 
-def rate(tables: list, trials: int, workers: int, estimator: str | None) -> tuple[float, int]:
+def rate(
+    tables: list[TableDef], trials: int, workers: int, estimator: str | None
+) -> tuple[float, int]:
     """Trials per minute of one sweep into a fresh folder."""
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()

@@ -20,7 +20,7 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import cv2
 import mujoco
@@ -102,6 +102,18 @@ class MujocoKinematics:
         J[:3] = self._jp[:, :6]
         J[3:] = self._jr[:, :6]
         return T, J
+
+
+class _TipInHole(NamedTuple):
+    """The nut tip in the hole frame [m, m/s]; ``cross_*``: where the nut axis crosses the
+    panel's top plane."""
+
+    x_m: float
+    y_m: float
+    depth_m: float
+    depth_rate_m_s: float
+    cross_x_m: float
+    cross_y_m: float
 
 
 @dataclass
@@ -204,6 +216,7 @@ class SimCell:
         self._occluder_mocap = int(m.body_mocapid[b_occ]) if b_occ >= 0 else -1
         self._set_servo_gains(m)
         self._nut_offset_m = float(self.geometry.nut_offset_m)
+        self._vel6 = np.zeros(6)  # scratch for mj_objectVelocity
         self._has_occlusions = bool(self.scenario.occlusions)
         self._payload_mass_kg = float(m.body_subtreemass[self.b_mount])
         self._act_servo = self._act_index(self.a_servo_p)
@@ -295,7 +308,6 @@ class SimCell:
         self.max_penetration_m = 0.0
         self._fin = FinForce(0.0, 0.0, 0.0, 0.0, False)
         self._fins_idle = False
-        self._vel6 = np.zeros(6)
         self.ft._reset()
         self._payload_terms()
         self._settle()
@@ -389,18 +401,29 @@ class SimCell:
             self.ft._sample()
         self._check_ejection()
 
-    def _hole_frame_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Nut tip position and velocity, and the nut axis, in the hole frame."""
+    def _tip_in_hole(self) -> _TipInHole:
+        """Where the nut tip is in the hole frame, and where its axis crosses the panel's top
+        plane (the offset the fins see). In Python floats: a dozen NumPy calls on 3-vectors
+        would cost more than the sums, once per control period."""
         d = self.data
-        R_h = d.site_xmat[self.s_hole].reshape(3, 3)
-        p = R_h.T @ (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole])
-        vel = np.zeros(6)
+        r = d.site_xmat[self.s_hole].tolist()  # R_h row-major
+        x, y, z = (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole]).tolist()
+        p0 = r[0] * x + r[3] * y + r[6] * z
+        p1 = r[1] * x + r[4] * y + r[7] * z
+        depth = r[2] * x + r[5] * y + r[8] * z
+        vel = self._vel6
         mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.s_tip, vel, 0)
-        v_tip = vel[3:]
-        v_base = self.base_velocity()
-        v = R_h.T @ (v_tip - v_base)
-        axis = R_h.T @ d.site_xmat[self.s_tip].reshape(3, 3)[:, 2]
-        return p, v, axis
+        vx, vy, vz = (vel[3:] - self.base_velocity()).tolist()
+        v_depth = r[2] * vx + r[5] * vy + r[8] * vz
+        t = d.site_xmat[self.s_tip].tolist()  # the nut axis is the tip frame's z column
+        a0 = r[0] * t[2] + r[3] * t[5] + r[6] * t[8]
+        a1 = r[1] * t[2] + r[4] * t[5] + r[7] * t[8]
+        a2 = r[2] * t[2] + r[5] * t[5] + r[8] * t[8]
+        if a2 > 0.2:
+            c0, c1 = p0 - a0 * (depth / a2), p1 - a1 * (depth / a2)
+        else:
+            c0, c1 = p0, p1
+        return _TipInHole(p0, p1, depth, v_depth, c0, c1)
 
     def _tip_depth_m(self) -> float:
         d = self.data
@@ -418,27 +441,7 @@ class SimCell:
                 self._fins_idle = True
             return
         self._fins_idle = False
-        # The nut tip's position, depth rate and axis in the hole frame, in Python floats
-        # (the same quantities as _hole_frame_state, without a dozen NumPy calls per period).
-        d = self.data
-        r = d.site_xmat[self.s_hole].tolist()  # R_h row-major
-        x, y, z = (d.site_xpos[self.s_tip] - d.site_xpos[self.s_hole]).tolist()
-        p0 = r[0] * x + r[3] * y + r[6] * z
-        p1 = r[1] * x + r[4] * y + r[7] * z
-        depth = r[2] * x + r[5] * y + r[8] * z
-        vel = self._vel6
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.s_tip, vel, 0)
-        vx, vy, vz = (vel[3:] - self.base_velocity()).tolist()
-        v_depth = r[2] * vx + r[5] * vy + r[8] * vz
-        t = d.site_xmat[self.s_tip].tolist()  # the nut axis is the tip frame's z column
-        a0 = r[0] * t[2] + r[3] * t[5] + r[6] * t[8]
-        a1 = r[1] * t[2] + r[4] * t[5] + r[7] * t[8]
-        a2 = r[2] * t[2] + r[5] * t[5] + r[8] * t[8]
-        # Axis crossing of the panel's top plane: the offset the fins see.
-        if a2 > 0.2:
-            c0, c1 = p0 - a0 * (depth / a2), p1 - a1 * (depth / a2)
-        else:
-            c0, c1 = p0, p1
+        p0, p1, depth, v_depth, c0, c1 = self._tip_in_hole()
         offset = math.hypot(c0, c1)
         fin = self.pushnut.evaluate(depth, v_depth, offset, self.lateral_spring_force_n())
         self._fin = fin
@@ -483,12 +486,11 @@ class SimCell:
         return out
 
     def truth(self) -> TrialTruth:
-        p, _, axis = self._hole_frame_state()
-        depth = float(p[2])
-        cross = p - axis * (depth / axis[2]) if axis[2] > 0.2 else p
+        tip = self._tip_in_hole()
+        depth = tip.depth_m
         return TrialTruth(
             depth_m=depth,
-            offset_m=float(np.hypot(cross[0], cross[1])),
+            offset_m=math.hypot(tip.cross_x_m, tip.cross_y_m),
             fins_outside=self.pushnut.fins_outside(),
             seated=self.pushnut.seated(depth),
             jammed=self.jammed,
@@ -497,8 +499,9 @@ class SimCell:
             max_penetration_m=self.max_penetration_m,
         )
 
-    def _payload_terms(self) -> FloatArray:
-        """The payload's weight in the sensor site frame as a wrench about the site (6,).
+    def _payload_terms(self) -> None:
+        """Stores the payload's weight in the sensor site frame as a wrench about the site,
+        negated (true_wrench_tool subtracts it from every sample).
 
         Refreshed once per control period: within 8 ms the tool turns by well under a
         milliradian, which moves this by a few millinewtons, far below the sensor's noise.
@@ -512,11 +515,9 @@ class SimCell:
         cx = c0 * r[0] + c1 * r[3] + c2 * r[6]  # com in the site frame: R_ft^T c
         cy = c0 * r[1] + c1 * r[4] + c2 * r[7]
         cz = c0 * r[2] + c1 * r[5] + c2 * r[8]
-        # Stored negated: true_wrench_tool subtracts it from every sample.
         self._neg_payload = np.array(
             [-wx, -wy, -wz, -(cy * wz - cz * wy), -(cz * wx - cx * wz), -(cx * wy - cy * wx)]
         )
-        return -self._neg_payload
 
     def _fin_axes_in_site(self) -> None:
         """Fin actuator axes (hole z, x, y) in the sensor site frame, for the fin-force
@@ -666,7 +667,7 @@ class SimWrenchSensor:
 
     def _sample(self) -> None:
         cell = self._cell
-        t = cell._steps * cell.dt_s  # = time_s, without the property call
+        t = cell.time_s
         i = self._noise_i
         if i >= NOISE_BLOCK:
             self._refill_noise()
