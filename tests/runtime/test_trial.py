@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from vfal.runtime import TruthPlusNoiseVision, run_trial
+from vfal.runtime.trial import wrench_metrics
 from vfal.scenario import load_scenario, scenario_from_dict
 from vfal.spatial import Pose
 
@@ -15,6 +16,9 @@ def test_vfal_inserts_into_the_fixed_base_and_metrics_add_up() -> None:
     assert r.wrench_mse is not None and r.force_mse is not None and r.torque_mse is not None
     # The paper's columns: force + torque = full wrench (same cycles, same mask).
     assert r.wrench_mse == pytest.approx(r.force_mse + r.torque_mse, rel=1e-12)
+    # The sensor's origin is 75 mm up the tool from the tip: the lateral force's moment there
+    # dominates the torque about the tip, which the nut's own moments alone make (~1e-4).
+    assert r.torque_mse_tcp is not None and r.torque_mse > r.torque_mse_tcp
     line = r.to_json()
     for key in ("method", "scenario", "seed", "lambda", "approached", "inserted", "success"):
         assert key in line
@@ -73,3 +77,27 @@ def test_unknown_estimator_is_refused_before_running() -> None:
 def test_vfal_inserts_with_the_cad_estimator_in_the_loop() -> None:
     r = run_trial(load_scenario("fixed"), "vfal", seed=0, estimator="cad")
     assert r.success
+
+
+def test_wrench_metrics_move_the_torque_to_the_sensor_origin() -> None:
+    """The metric's torque is the sensor's: about its origin, L up the tool axis from the TCP.
+    Re-derived here with np.cross on random wrenches: T_origin = T_tcp + r x F, r = (0, 0, L)
+    from the origin to the TCP (the moment of F applied at the TCP, taken about the origin)."""
+    rng = np.random.default_rng(5)
+    W = rng.normal(size=(50, 6))
+    L = 0.075
+    wm, fm, tm, tm_tcp = wrench_metrics(W, L)
+    T = W[:, 3:] + np.cross(np.array([0.0, 0.0, L]), W[:, :3])
+    # Same sums in another order: equal to roundoff (1e-12 relative is ~1e4 ulp of margin).
+    assert fm == pytest.approx(np.mean(W[:, 0] ** 2 + W[:, 1] ** 2), rel=1e-12)
+    assert tm == pytest.approx(np.mean(np.sum(T**2, axis=1)), rel=1e-12)
+    assert tm_tcp == pytest.approx(np.mean(np.sum(W[:, 3:] ** 2, axis=1)), rel=1e-12)
+    assert wm == pytest.approx(fm + tm, rel=1e-12)
+    # Closed form: a lateral 2 N at the tip, no moment there, reads L * 2 N m at the sensor;
+    # Fz and Tz have no lever along the axis.
+    one = np.array([[2.0, 0.0, -30.0, 0.0, 0.0, 0.1]])
+    wm, fm, tm, tm_tcp = wrench_metrics(one, L)
+    assert (fm, tm_tcp) == pytest.approx((4.0, 0.01), rel=1e-12)
+    assert tm == pytest.approx((L * 2.0) ** 2 + 0.01, rel=1e-12)
+    with pytest.raises(ValueError, match="wrenches_tcp"):
+        wrench_metrics(np.zeros((0, 6)), L)

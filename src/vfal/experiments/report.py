@@ -43,11 +43,16 @@ def _rate(r: Rate) -> str:
     return f"{_pct(r.value)} [{_pct(r.ci.low)}, {_pct(r.ci.high)}] (n={r.n})"
 
 
+def _num(x: float) -> str:
+    """Two decimals, or three significant digits below 1 (torque MSEs are ~0.01-0.1)."""
+    return f"{x:.2f}" if abs(x) >= 1.0 or x == 0.0 else f"{x:.3g}"
+
+
 def _spread(s: Spread) -> str:
     if s.mean is None:
         return "N/A"
-    std = "N/A" if s.std is None else f"{s.std:.2f}"
-    return f"{s.mean:.2f} (±{std}, n={s.n})"
+    std = "N/A" if s.std is None else _num(s.std)
+    return f"{_num(s.mean)} (±{std}, n={s.n})"
 
 
 def _paper_num(v: Any, std: Any = None, pct: bool = False) -> str:
@@ -76,7 +81,8 @@ def _table_md(t: TableDef, rows: list[dict[str, Any]]) -> list[str]:
         out += [t.note, ""]
     if t.kind is TableKind.FORCE_TORQUE:
         out += [
-            "| method | scenario | force MSE [N^2] | paper | torque MSE [(N m)^2] | paper "
+            "| method | scenario | force MSE [N^2] | paper | torque MSE [(N m)^2], about the "
+            "sensor's origin | paper "
             "| wrench MSE | paper |",
             "|---|---|---|---|---|---|---|---|",
         ]

@@ -130,6 +130,7 @@ def crash_line(spec: TrialSpec, why: str) -> dict[str, Any]:
         "wrench_mse": None,
         "force_mse": None,
         "torque_mse": None,
+        "torque_mse_tcp": None,
         "duration_s": 0.0,
         "failure_reason": f"crash: {why}",
         "recoveries": 0,

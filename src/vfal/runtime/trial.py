@@ -10,7 +10,9 @@ Metrics (shared/reference/method_notes.md, Metrics): ``approached`` is contact r
 approach stage succeeded); ``success`` is completion (Fz reached F_max) with at most one fin
 outside the hole; ``wrench_mse`` is the mean over contact-stage cycles of ||m * F||^2 with
 m = [1, 1, 0, 1, 1, 1]; ``force_mse`` (Fx^2 + Fy^2) and ``torque_mse`` (Tx^2 + Ty^2 + Tz^2)
-add up to it. Units N^2 and (N m)^2; the torque is about the tool tip.
+add up to it. Units N^2 and (N m)^2. The wrench is the one the sensor reports, about its own
+measurement origin (the tool plate), as the paper's F_observed: see :func:`wrench_metrics`.
+``torque_mse_tcp`` is the torque about the tool centre point, which the controller works with.
 """
 
 from __future__ import annotations
@@ -39,7 +41,41 @@ CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
 # behind it enforces the arm's own velocity, acceleration, jerk and TCP speed limits (a second
 # tracker in series would lag every command and drop the terminal velocity).
 SIM_SAFETY = SafetyConfig(shape_motion=False, tcp_speed_m_s=0.75)
-WRENCH_MASK = np.array([1.0, 1.0, 0.0, 1.0, 1.0, 1.0])
+def wrench_metrics(
+    wrenches_tcp: np.ndarray, sensor_to_tcp_m: float
+) -> tuple[float, float, float, float]:
+    """The paper's contact metrics over one trial's contact-stage cycles.
+
+    Args:
+        wrenches_tcp: (n, 6) wrenches [N, N m] in the tool frame, torque about the tool centre
+            point (the project's convention, ``vfal/spatial/wrench.py``), n >= 1.
+        sensor_to_tcp_m: distance [m] from the sensor's measurement origin up the tool axis to
+            the tool centre point (the sensor's frame is the tool frame moved back along +z).
+
+    Returns:
+        ``(wrench_mse, force_mse, torque_mse, torque_mse_tcp)``: means over the cycles of
+        ||m * F||^2 (m = [1, 1, 0, 1, 1, 1]), Fx^2 + Fy^2 and Tx^2 + Ty^2 + Tz^2, with the
+        torque about the sensor's origin (wrench = force + torque), and the last with the
+        torque about the tool centre point.
+
+    The paper's metric is over "F_observed", the sensor's reading, and an F/T sensor reports
+    the torque about its own origin, where a lateral contact force F at the tip adds a moment
+    L |F|. (The paper's torque and force columns agree with that: their ratio is 0.12-0.14 on
+    every method, a lever of 0.34-0.38 m.) Moving the moment point from the TCP back to the
+    origin, by r = (0, 0, L) from the origin to the TCP: T_sensor = T_tcp + r x F =
+    T_tcp + (-L Fy, L Fx, 0).
+    """
+    W = np.asarray(wrenches_tcp, dtype=np.float64)
+    if W.ndim != 2 or W.shape[1] != 6 or W.shape[0] < 1:
+        raise ValueError(f"wrenches_tcp: expected shape (n >= 1, 6), got {W.shape}")
+    L = float(sensor_to_tcp_m)
+    fx, fy = W[:, 0], W[:, 1]
+    tx, ty, tz = W[:, 3], W[:, 4], W[:, 5]
+    force = float(np.mean(fx * fx + fy * fy))
+    t_tcp = float(np.mean(tx * tx + ty * ty + tz * tz))
+    sx, sy = tx - L * fy, ty + L * fx
+    torque = float(np.mean(sx * sx + sy * sy + tz * tz))
+    return force + torque, force, torque, t_tcp
 
 
 @dataclass
@@ -56,6 +92,7 @@ class TrialResult:
     wrench_mse: float | None
     force_mse: float | None
     torque_mse: float | None
+    torque_mse_tcp: float | None
     duration_s: float
     failure_reason: str | None
     recoveries: int
@@ -195,7 +232,7 @@ def run_trial(
         if Event.COMPLETE in cmd.events and completed_outside is None:
             completed_outside = cell.truth().fins_outside
         if stage in CONTACT_STAGES and w is not None:
-            sq.append((w.wrench_tool * WRENCH_MASK) ** 2)
+            sq.append(w.wrench_tool)
         if stage in (Stage.DONE, Stage.FAILED):
             if stage is Stage.FAILED:
                 reason = (
@@ -219,12 +256,9 @@ def run_trial(
         reason = "incomplete"
     if reason == "timeout" and completed_outside is not None:
         reason = None if inserted else "fins_outside"
-    wm = fm = tm = None
+    wm = fm = tm = tm_tcp = None
     if sq:
-        S = np.asarray(sq)
-        fm = float(np.mean(S[:, 0] + S[:, 1]))
-        tm = float(np.mean(S[:, 3] + S[:, 4] + S[:, 5]))
-        wm = fm + tm
+        wm, fm, tm, tm_tcp = wrench_metrics(np.asarray(sq), cell.geometry.nut_offset_m)
     if not approached and reason in (None, "incomplete", "timeout"):
         reason = "approach_" + (reason or "failed")
     if recorder is not None:
@@ -240,6 +274,7 @@ def run_trial(
         wrench_mse=wm,
         force_mse=fm,
         torque_mse=tm,
+        torque_mse_tcp=tm_tcp,
         duration_s=cell.now_s(),
         failure_reason=None if inserted else reason,
         recoveries=(info.retries + info.retreats) if info else 0,
