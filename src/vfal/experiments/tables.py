@@ -133,10 +133,11 @@ TABLES: dict[str, TableDef] = {
             "Ablation on force/torque (3D mobile base)",
             TableKind.FORCE_TORQUE,
             tuple(Cell(m, "3d", paper=("ablation_force_torque_3d", m)) for m in MAIN_METHODS),
-            "The torque is the sensor's, about its origin on the tool axis (75 mm above the nut's tip "
-            "in the built-in cell; results field `torque_mse`; about the tip: `torque_mse_tcp`). The paper's torque "
-            "is 0.12-0.14 times its force MSE for every method, a lever of 0.34-0.38 m: its "
-            "sensor sat further from the contact than the simulated gripper's 75 mm.",
+            "The torque is the sensor's, about its origin on the tool axis (75 mm above the "
+            "nut's tip in the built-in cell; results field `torque_mse`; about the tip: "
+            "`torque_mse_tcp`). The paper's torque is 0.12-0.14 times its force MSE for every "
+            "method, a lever of 0.34-0.38 m: its sensor sat further from the contact than the "
+            "simulated gripper's 75 mm.",
         ),
         TableDef(
             "full_system",
