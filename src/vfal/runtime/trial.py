@@ -41,6 +41,8 @@ CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
 # behind it enforces the arm's own velocity, acceleration, jerk and TCP speed limits (a second
 # tracker in series would lag every command and drop the terminal velocity).
 SIM_SAFETY = SafetyConfig(shape_motion=False, tcp_speed_m_s=0.75)
+
+
 def wrench_metrics(
     wrenches_tcp: np.ndarray, sensor_to_tcp_m: float
 ) -> tuple[float, float, float, float]:
