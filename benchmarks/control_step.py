@@ -21,6 +21,14 @@ with a solve; one in six folds a vision estimate).
   Its commands are checked against the fast side's (``max_command_diff_m``): both solve the
   same problem, so they agree to roundoff.
 
+The two pieces alone (``lml_solve_p50_us``, ``naive_lml_solve_p50_us``,
+``lml_solve_speedup``): the model updates and solves one fast controller made in that stream,
+replayed on fresh models (the fast model and ``ControlSolver``; ``KroneckerKF`` and
+``LstsqSolve``), each pair of one update and the solve that follows it timed, in the same
+alternating blocks. The full step's ratio is bounded by the code both sides share: with the two
+pieces free it would be ``naive_p50_us / (p50_us - lml_solve_p50_us)`` at best
+(``speedup_bound``).
+
 Timing: ``p50_us``, ``p99_us``, ``naive_*`` and ``speedup_vs_naive`` (= naive p50 / VFAL p50)
 are the **compute** per cycle, the thread's CPU time (``time.thread_time_ns``, ns resolution,
 ~0.3 us per read on both sides); the ``wall_*`` figures are ``perf_counter_ns`` and include
@@ -44,11 +52,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
+import itertools
 import json
 import math
 import platform
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -173,6 +183,52 @@ def _closed_loop_inputs(cycles: int) -> list[_Inputs]:
     return inputs
 
 
+_Call = tuple[str, tuple[Any, ...]]
+
+
+def _model_and_solve_calls(inputs: list[_Inputs]) -> list[tuple[_Call, _Call]]:
+    """Every (model update, solve) pair of a fast controller's run over ``inputs``, in order,
+    with copies of their arguments (a cycle with a fresh wrench updates, then solves)."""
+    ctl = VFALController(method_config("vfal"))
+    calls: list[_Call] = []
+    update, solve = ctl.model.update_unchecked, ctl.solver.solve
+
+    def record_update(s: np.ndarray, y: np.ndarray) -> None:
+        calls.append(("u", (s.copy(), y.copy())))
+        update(s, y)
+
+    def record_solve(*args: Any) -> list[float]:
+        calls.append(("s", tuple(list(a) if isinstance(a, list) else a for a in args)))
+        return solve(*args)
+
+    ctl.model.update_unchecked = record_update  # type: ignore[method-assign,assignment]
+    ctl.solver.solve = record_solve  # type: ignore[method-assign,assignment]
+    for now_s, state, wrench, ready in inputs:
+        ctl.step(now_s, state, wrench, ready)
+    return [(a, b) for a, b in itertools.pairwise(calls) if (a[0], b[0]) == ("u", "s")]
+
+
+def _time_pieces(pairs: list[tuple[_Call, _Call]]) -> dict[str, list[int]]:
+    """Thread CPU time [ns] of each (update, solve) pair on fresh models of both kinds."""
+    fast = VFALController(method_config("vfal"))
+    naive_model = KroneckerKF(VFALController(method_config("vfal")).model)
+    sides = {
+        "fast": (fast.model.update_unchecked, fast.solver.solve),
+        "naive": (naive_model.update_unchecked, LstsqSolve(naive_model).solve),
+    }
+    cpu = time.thread_time_ns
+    out: dict[str, list[int]] = {"fast": [], "naive": []}
+    for start in range(0, len(pairs), _BLOCK):
+        block = pairs[start : start + _BLOCK]
+        for name, (update, solve) in sides.items():
+            for (_, u_args), (_, s_args) in block:
+                c0 = cpu()
+                update(*u_args)
+                solve(*s_args)
+                out[name].append(cpu() - c0)
+    return out
+
+
 def run(cycles: int) -> dict[str, float | int | str]:
     inputs = _closed_loop_inputs(cycles)
     fast = VFALController(method_config("vfal"))
@@ -201,7 +257,9 @@ def run(cycles: int) -> dict[str, float | int | str]:
     def pct(samples_ns: list[int], q: float) -> float:
         return round(float(np.percentile(np.array(samples_ns) / 1e3, q)), 2)
 
+    pieces = _time_pieces(_model_and_solve_calls(inputs))
     p50, n50 = pct(cpu_ns["fast"], 50), pct(cpu_ns["naive"], 50)
+    k50, nk50 = pct(pieces["fast"], 50), pct(pieces["naive"], 50)
     w50, nw50 = pct(wall_ns["fast"], 50), pct(wall_ns["naive"], 50)
     return {
         "p50_us": p50,
@@ -213,6 +271,10 @@ def run(cycles: int) -> dict[str, float | int | str]:
         "wall_p99_us": pct(wall_ns["fast"], 99),
         "wall_speedup_vs_naive": round(nw50 / w50, 2),
         "naive_wall_p50_us": nw50,
+        "lml_solve_p50_us": k50,
+        "naive_lml_solve_p50_us": nk50,
+        "lml_solve_speedup": round(nk50 / k50, 2),
+        "speedup_bound": round(n50 / (p50 - k50), 2),
         "max_command_diff_m": float(f"{diff_m:.3g}"),
         "cycles": len(cpu_ns["fast"]),
         "python": platform.python_version(),
