@@ -2,8 +2,9 @@
 one runs, and where the paper's numbers for each row are (paper_results.yaml).
 
 Scenarios: ``1d`` is the 1D base with the cylinder nut, ``3d`` the 3D base with the cross-fin
-nut (paper: Experiment Setup); the ``adaptive_lambda`` table goes beyond the paper and runs on
-every built-in moving scenario.
+nut (paper: Experiment Setup); ``double_speed`` puts the main methods on the 1D base at double
+speed (``1d_fast``: the paper's Experiment 4, a demonstration without numbers); the
+``adaptive_lambda`` table goes beyond the paper and runs on every built-in moving scenario.
 """
 
 from __future__ import annotations
@@ -146,6 +147,15 @@ TABLES: dict[str, TableDef] = {
             tuple(Cell(m, "3d", paper=("ablation_full_system_3d", m)) for m in MAIN_METHODS),
             "The paper collected trials until 10 reached the insertion stage, so its trial "
             "counts differ per method; here every method runs the same N seeds.",
+        ),
+        TableDef(
+            "double_speed",
+            "The 1D base at double speed (paper: Experiment 4, a demonstration)",
+            TableKind.SUCCESS,
+            tuple(Cell(m, "1d_fast") for m in MAIN_METHODS),
+            "No paper numbers: the paper shows VFAL on the 1D base at double the main "
+            "experiment's speed in its video only. The base's cable is driven at 80 mm/s "
+            "(`1d_fast`), the rest as `1d`.",
         ),
         TableDef(
             "adaptive_lambda",
