@@ -25,9 +25,11 @@ The two pieces alone (``lml_solve_p50_us``, ``naive_lml_solve_p50_us``,
 ``lml_solve_speedup``): the model updates and solves one fast controller made in that stream,
 replayed on fresh models (the fast model and ``ControlSolver``; ``KroneckerKF`` and
 ``LstsqSolve``), each pair of one update and the solve that follows it timed, in the same
-alternating blocks. The full step's ratio is bounded by the code both sides share: with the two
-pieces free it would be ``naive_p50_us / (p50_us - lml_solve_p50_us)`` at best
-(``speedup_bound``).
+alternating blocks. The full step's ratio is bounded by the code both sides share: with the
+fast pieces free it would be about ``naive_p50_us / (p50_us - lml_solve_p50_us)``
+(``speedup_bound``; medians do not subtract exactly, and the naive side's shared code runs
+slower than the fast side's, its caches cleared by the 114 x 114 products, so the bound is an
+estimate).
 
 Timing: ``p50_us``, ``p99_us``, ``naive_*`` and ``speedup_vs_naive`` (= naive p50 / VFAL p50)
 are the **compute** per cycle, the thread's CPU time (``time.thread_time_ns``, ns resolution,
