@@ -59,6 +59,12 @@ def test_user_file_works(tmp_path: Path) -> None:
             "must not exceed",
         ),
         ({"name": "x", "camera": {"widht_px": 3}}, "camera.widht_px", "3", "unknown field"),
+        (
+            {"name": "x", "controller": {"limit_stage": "smooth"}},
+            "controller.limit_stage",
+            "smooth",
+            "'replan' or 'saturate'",
+        ),
     ],
 )
 def test_bad_input_names_field_value_and_allowed(
@@ -71,6 +77,14 @@ def test_bad_input_names_field_value_and_allowed(
 
 
 def test_cross_field_consistency() -> None:
+    with pytest.raises(ScenarioError, match=r"needs response_time_s >= 0\.15 s"):
+        scenario_from_dict(
+            {"name": "x", "controller": {"limit_stage": "saturate", "response_time_s": 0.1}}
+        )
+    # The schema's bound is the simulator's (written twice: the schema loads without it).
+    from vfal.sim.position_controller import SATURATE_MIN_RESPONSE_S
+
+    assert SATURATE_MIN_RESPONSE_S == 0.15
     with pytest.raises(ScenarioError, match="whole multiple"):
         scenario_from_dict({"name": "x", "physics": {"timestep_s": 0.0015}})
     with pytest.raises(ScenarioError, match="fin_radius_mm"):

@@ -11,7 +11,9 @@ from vfal.spatial import Pose
 Q_HOME = np.array([0.244, 0.478, -0.558, 0.0, -0.532, -0.244])
 
 
-def make(response_time_s: float = 0.2) -> tuple[ReferenceFilter, Chain]:
+def make(
+    response_time_s: float = 0.2, limit_stage: str = "replan"
+) -> tuple[ReferenceFilter, Chain]:
     spec = load_crx10ia_l()
     chain = Chain(spec, spec.T_flange_toolplate @ Pose(np.array([0, 0, 0.12]), np.eye(3)))
     f = ReferenceFilter(
@@ -22,6 +24,7 @@ def make(response_time_s: float = 0.2) -> tuple[ReferenceFilter, Chain]:
         spec.jerk_rad_s3,
         spec.tcp_speed_cap_m_s,
         Q_HOME,
+        limit_stage=limit_stage,
     )
     return f, chain
 
@@ -125,3 +128,59 @@ def test_dot_is_matmul_to_the_last_bit() -> None:
         assert Jt.dot(x).tobytes() == (Jt @ x).tobytes()
         assert R.dot(p).tobytes() == (R @ p).tobytes()
         assert R.T.dot(S).tobytes() == (R.T @ S).tobytes()
+
+
+def test_saturating_stage_is_the_stock_filter_within_the_limits() -> None:
+    """limit_stage="saturate" within the limits: the reference is the critically damped filter,
+    integrated here by hand (semi-implicit Euler) on the joint targets the IK gives, to the
+    last bits of the same arithmetic (1e-15 rad: only the clamps' no-op passes differ). At
+    1 mm/s the first period's acceleration step (2 omega qd, ~0.03 rad/s^2) is within the jerk
+    limit (21.6 rad/s^3 * 8 ms = 0.17 rad/s^2)."""
+    f, chain = make(limit_stage="saturate")
+    T0 = chain.fk(Q_HOME)
+    dt, w = 0.008, 2.0 / 0.2
+    q, qd = Q_HOME.copy(), np.zeros(6)
+    v = np.array([0.0, 0.001, 0.0])
+    for k in range(200):
+        T = Pose(T0.position_m + v * (k + 1) * dt, T0.rotation)
+        assert f.set_target(T, np.r_[v, np.zeros(3)])
+        f.advance(dt)
+        qdd = w * w * (f.q_target - q) + 2.0 * w * (f.qd_target - qd)
+        qd = qd + qdd * dt
+        q = q + qd * dt
+        assert np.max(np.abs(f.q - q)) < 1e-15
+        assert np.array_equal(f.q, f.q_f)
+
+
+def test_saturating_stage_holds_every_limit_on_a_large_step() -> None:
+    """A 0.3 m step: velocity, acceleration and, while no velocity clamp acts, jerk stay within
+    the limits every period, and the reference still arrives (at the fastest filter the stage
+    accepts, 0.15 s)."""
+    f, chain = make(response_time_s=0.15, limit_stage="saturate")
+    T0 = chain.fk(Q_HOME)
+    goal = Pose(T0.position_m + np.array([0.0, 0.3, -0.1]), T0.rotation)
+    assert f.set_target(goal, np.zeros(6))
+    dt = 0.008
+    prev_qd, prev_qdd = f.qd.copy(), f.qdd.copy()
+    jerk_checked = 0
+    for _ in range(1000):
+        f.advance(dt)
+        assert np.all(np.abs(f.qd) <= f.v_max + 1e-12)
+        assert np.all(np.abs(f.qdd) <= f.a_max + 1e-9)
+        assert np.allclose((f.qd - prev_qd) / dt, f.qdd, atol=1e-9)  # the executed one
+        # The TCP cap, as in the replanning stage's test.
+        assert np.linalg.norm(chain.jacobian(f.q)[:3] @ f.qd) <= 1.01 * f.tcp_cap
+        free = np.abs(f.qd) < 0.999 * f._v_lim  # a velocity clamp may stop a joint abruptly
+        jerk = np.abs(f.qdd - prev_qdd) / dt
+        assert np.all(jerk[free] <= f.j_max[free] * (1 + 1e-9))
+        jerk_checked += int(free.sum())
+        prev_qd, prev_qdd = f.qd.copy(), f.qdd.copy()
+    assert jerk_checked > 1000
+    assert np.linalg.norm(chain.fk(f.q).position_m - goal.position_m) < 1e-3
+
+
+def test_unknown_limit_stage_or_a_ringing_filter_is_refused() -> None:
+    with pytest.raises(ValueError, match="limit_stage must be one of"):
+        make(limit_stage="smooth")
+    with pytest.raises(ValueError, match=r"needs response_time_s >= 0\.15"):
+        make(response_time_s=0.1, limit_stage="saturate")

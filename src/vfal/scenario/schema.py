@@ -51,6 +51,9 @@ class PhysicsConfig(_Strict):
     """Coulomb friction nylon nut on steel/ABS panel (handbook range 0.2-0.4)."""
 
 
+LimitStage = Literal["replan", "saturate"]
+
+
 class ArmControllerConfig(_Strict):
     """Emulation of the industrial position controller behind a 125 Hz streaming interface."""
 
@@ -66,6 +69,24 @@ class ArmControllerConfig(_Strict):
     position loop); critically damped."""
     velocity_scale: Annotated[float, Field(gt=0, le=1)] = 1.0
     """Fraction of the YAML joint velocity, acceleration and jerk limits the controller uses."""
+    limit_stage: LimitStage = "replan"
+    """How the controller enforces the joint velocity, acceleration and jerk limits: `replan`
+    (Ruckig re-plans toward the stock filter's state each period while a limit binds; the
+    default, which every result in docs/results/ but `limit_stage/` used) or `saturate` (the
+    stock filter runs on the reference's own state with its jerk, acceleration and velocity
+    clamped; it needs `response_time_s` >= 0.15 s, below which its clamped jerk rings).
+    VFAL's results on the compliant base depend on it (docs/sim.md, "The limit stage")."""
+
+    @model_validator(mode="after")
+    def _saturate_settles(self) -> ArmControllerConfig:
+        # vfal.sim.position_controller.SATURATE_MIN_RESPONSE_S (tested equal), not imported:
+        # the schema loads without the simulator.
+        if self.limit_stage == "saturate" and self.response_time_s < 0.15:
+            raise ValueError(
+                f"limit_stage 'saturate' needs response_time_s >= 0.15 s, got "
+                f"response_time_s = {self.response_time_s}"
+            )
+        return self
 
 
 class SensorConfig(_Strict):

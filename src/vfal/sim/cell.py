@@ -210,6 +210,7 @@ class SimCell:
             self.arm.tcp_speed_cap_m_s,
             HOME_SEED_RAD,
             ctrl.control_period_s,
+            limit_stage=ctrl.limit_stage,
         )
         self.robot = SimRobot(self)
         self.ft = SimWrenchSensor(self)

@@ -18,6 +18,14 @@ stages:
    (crx10ia_l.yaml), with the joint velocity limits scaled so that the tool cannot pass the
    750 mm/s TCP cap in any direction.
 
+With ``limit_stage="saturate"`` (a scenario option; docs/sim.md, "The limit stage") stage 2 is
+instead folded into stage 1: the same filter runs on the reference's own state, its
+acceleration's change per period clamped by the jerk limit, then the acceleration and the
+velocity clamped by theirs. Within the limits the reference is the filter exactly, as with the
+default ``"replan"``; when a limit binds the reference simply lags, where Ruckig's re-planning
+toward the filter's moving state leaves it by millimetres (measured in docs/sim.md). A clamped
+jerk inside a fast loop rings, so this stage needs ``response_time_s`` >= 0.15 s.
+
 The joint servo (in the MuJoCo model) tracks this reference. Pure NumPy and Ruckig: the fake
 FANUC controller of the hardware tests can reuse it with the NumPy kinematics.
 """
@@ -58,6 +66,10 @@ TCP_CAP_MARGIN = 0.95  # fraction of the TCP speed cap the reference keeps under
 SCALE_REFRESH_CYCLES = 10  # periods between refreshes of the TCP-cap velocity scale (80 ms)
 ON_FILTER_RAD = 1e-6  # the reference counts as on the filter's state within this [rad]
 ON_FILTER_RAD_S = 1e-5  # and this [rad/s]
+# limit_stage "saturate": a filter this fast or slower settles on the arm's jerk limits; at 0.08
+# and 0.1 s, 10-300 mm steps left it in a limit cycle of 5-60 mm (measured on the CRX-10iA/L,
+# docs/sim.md "The limit stage"), from 0.15 to 0.5 s every step settled exactly.
+SATURATE_MIN_RESPONSE_S = 0.15
 TRUST_STEP_RAD = 1e-3  # largest one-step IK update accepted without re-checking [rad]
 _RUCKIG_OK = (Result.Working, Result.Finished)  # (built once: pybind11 enum lookups are slow)
 
@@ -103,7 +115,11 @@ class ReferenceFilter:
         tcp_speed_cap_m_s: Collaborative TCP speed cap [m/s] (750 mm/s on the CRX).
         q0: (6,) initial joint positions [rad].
         control_period_s: The period ``advance`` is called with [s].
+        limit_stage: How stage 2 enforces the limits: ``"replan"`` (Ruckig, the default) or
+            ``"saturate"`` (see the module docstring).
     """
+
+    LIMIT_STAGES = ("replan", "saturate")
 
     def __init__(
         self,
@@ -115,9 +131,18 @@ class ReferenceFilter:
         tcp_speed_cap_m_s: float,
         q0: FloatArray,
         control_period_s: float = 0.008,
+        limit_stage: str = "replan",
     ):
         if response_time_s <= 0:
             raise ValueError(f"response_time_s must be > 0, got {response_time_s}")
+        if limit_stage not in self.LIMIT_STAGES:
+            raise ValueError(f"limit_stage must be one of {self.LIMIT_STAGES}, got {limit_stage!r}")
+        self._saturate = limit_stage == "saturate"
+        if self._saturate and response_time_s < SATURATE_MIN_RESPONSE_S:
+            raise ValueError(
+                f"limit_stage 'saturate' needs response_time_s >= {SATURATE_MIN_RESPONSE_S} s, "
+                f"got {response_time_s}: with a faster filter its clamped jerk makes it ring"
+            )
         self.chain = chain
         # FK and Jacobian for the one-step IK, whose pose is read at once: the simulator's
         # kinematics can leave that pose in its scratch data (no copies).
@@ -229,6 +254,9 @@ class ReferenceFilter:
 
     def advance(self, dt_s: float) -> None:
         """Moves the reference on by one period ``dt_s``."""
+        if self._saturate:
+            self._advance_saturating(dt_s)
+            return
         h = dt_s
         w = self.omega
         # Stage 1, the stock response (semi-implicit Euler; omega dt = 0.08 at 8 ms).
@@ -236,26 +264,8 @@ class ReferenceFilter:
         self.qd_f = self.qd_f + qdd_f * h
         self.q_f = self.q_f + self.qd_f * h
         self.qdd_f = qdd_f
-        # Stage 2, the limits. The TCP speed is at most sum_i |J_v,i| |qd_i|, so joint velocity
-        # limits scaled to keep that sum under the cap keep the tool under it whatever the
-        # direction (conservative: the full cap is reached only along a single joint's motion).
-        # The column norms change slowly with the pose: refreshed every few periods.
-        if self._cycles_since_scale <= 0:
-            # Column norms: np.linalg.norm(Jv, axis=0) computes exactly this for real input,
-            # behind a dozen Python-level checks.
-            Jv = self.chain.jacobian(self.q)[:3]
-            col = np.sqrt(np.add.reduce(Jv * Jv, axis=0))
-            bound = float(col @ self.v_max)
-            self._scale = min(1.0, TCP_CAP_MARGIN * self.tcp_cap / bound) if bound > 0 else 1.0
-            self._cycles_since_scale = SCALE_REFRESH_CYCLES
-        self._cycles_since_scale -= 1
-        if self._scale != self._v_lim_scale:
-            # Ruckig's velocity limits change only with the scale (every few periods).
-            self._v_lim_scale = self._scale
-            self._v_lim = self.v_max * self._scale
-            self._neg_v_lim = -self._v_lim
-            self._inp.max_velocity = self._v_lim.tolist()
-        v_lim = self._v_lim
+        # Stage 2, the limits.
+        v_lim = self._velocity_limits()
         # While the reference sits on the filter's state and that state is within the limits,
         # the reference is the filter (the limit stage only acts when a limit binds). Re-planning
         # every cycle toward a moving target as if it stood still turned small terminal-velocity
@@ -277,6 +287,50 @@ class ReferenceFilter:
             self.q, self._qd, self._qdd = self.q_f.copy(), self.qd_f.copy(), self.qdd_f.copy()
         else:
             self._otg_step(h, q_f)
+
+    def _velocity_limits(self) -> FloatArray:
+        """The joint velocity limits of this period, scaled for the TCP cap.
+
+        The TCP speed is at most sum_i |J_v,i| |qd_i|, so joint velocity limits scaled to keep
+        that sum under the cap keep the tool under it whatever the direction (conservative: the
+        full cap is reached only along a single joint's motion). The column norms change slowly
+        with the pose: refreshed every few periods.
+        """
+        if self._cycles_since_scale <= 0:
+            # Column norms: np.linalg.norm(Jv, axis=0) computes exactly this for real input,
+            # behind a dozen Python-level checks.
+            Jv = self.chain.jacobian(self.q)[:3]
+            col = np.sqrt(np.add.reduce(Jv * Jv, axis=0))
+            bound = float(col @ self.v_max)
+            self._scale = min(1.0, TCP_CAP_MARGIN * self.tcp_cap / bound) if bound > 0 else 1.0
+            self._cycles_since_scale = SCALE_REFRESH_CYCLES
+        self._cycles_since_scale -= 1
+        if self._scale != self._v_lim_scale:
+            # Ruckig's velocity limits change only with the scale (every few periods).
+            self._v_lim_scale = self._scale
+            self._v_lim = self.v_max * self._scale
+            self._neg_v_lim = -self._v_lim
+            self._inp.max_velocity = self._v_lim.tolist()
+        return self._v_lim
+
+    def _advance_saturating(self, h: float) -> None:
+        """One period of ``limit_stage="saturate"``: the stock filter on the reference's own
+        state (semi-implicit Euler, as stage 1), with its acceleration's change clamped to
+        +-j_max h, then its acceleration to +-a_max, its velocity to the scaled velocity limits
+        and its position to the joint limits. The recorded acceleration is the one executed
+        (the velocity change over the period), so a velocity clamp shows as an acceleration
+        change. The filter's state is the reference's (``q_f`` is ``q``)."""
+        w = self.omega
+        v_lim = self._velocity_limits()
+        q, qd, qdd0 = self.q, self.qd, self.qdd
+        qdd = w * w * (self.q_target - q) + 2.0 * w * (self.qd_target - qd)
+        dj = self.j_max * h
+        qdd = _clip(_clip(qdd, qdd0 - dj, qdd0 + dj), self._neg_a_max, self.a_max)
+        qd_new = _clip(qd + qdd * h, self._neg_v_lim, v_lim)
+        q_new = _clip(q + qd_new * h, self._lo, self._hi)
+        qdd_done = (qd_new - qd) / h
+        self.q, self.qd, self.qdd = q_new, qd_new, qdd_done
+        self.q_f, self.qd_f, self.qdd_f = q_new, qd_new, qdd_done
 
     def _otg_step(self, h: float, q_f: list[float]) -> None:
         """One Ruckig step from the reference toward the filter's state (``q_f``: its position
