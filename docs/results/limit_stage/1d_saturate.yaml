@@ -1,0 +1,20 @@
+name: 1d_saturate
+description: 1D cable-driven base on a linear track, cylinder nut (paper main table, 1D).
+base:
+  kind: cable_1d
+  cable:
+    speed_mm_s: 40.0
+nut:
+  kind: cylinder
+vision:
+  # Fitted to the CAD estimator on the 1d scenario's rendered 320x240 frames with the camera's
+  # D435-class depth noise: fit_position_noise_mm and fit_rotation_noise_deg of
+  # MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/perception.py --json --frames 100 --scenario 1d --resolutions 320x240
+  position_noise_mm: 0.084
+  rotation_noise_deg: 0.121
+controller:
+  # Sensitivity run: the arm controller enforces its joint limits with the saturating stage
+  # (the stock filter on the reference's own state, jerk, acceleration and velocity clamped)
+  # instead of Ruckig's per-period re-planning (docs/sim.md, "The limit stage").
+  # Everything else as the built-in scenario.
+  limit_stage: saturate
