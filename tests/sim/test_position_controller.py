@@ -133,7 +133,7 @@ def test_dot_is_matmul_to_the_last_bit() -> None:
 def test_saturating_stage_is_the_stock_filter_within_the_limits() -> None:
     """limit_stage="saturate" within the limits: the reference is the critically damped filter,
     integrated here by hand (semi-implicit Euler) on the joint targets the IK gives, to the
-    last bits of the same arithmetic (1e-15 rad: only the clamps' no-op passes differ). At
+    last bit (the same operations; clamps that do not bind return their input unchanged). At
     1 mm/s the first period's acceleration step (2 omega qd, ~0.03 rad/s^2) is within the jerk
     limit (21.6 rad/s^3 * 8 ms = 0.17 rad/s^2)."""
     f, chain = make(limit_stage="saturate")
@@ -148,7 +148,7 @@ def test_saturating_stage_is_the_stock_filter_within_the_limits() -> None:
         qdd = w * w * (f.q_target - q) + 2.0 * w * (f.qd_target - qd)
         qd = qd + qdd * dt
         q = q + qd * dt
-        assert np.max(np.abs(f.q - q)) < 1e-15
+        assert np.array_equal(f.q, q)
         assert np.array_equal(f.q, f.q_f)
 
 
