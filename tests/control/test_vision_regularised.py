@@ -12,6 +12,7 @@ from vfal.control.vision_regularised import (
     adaptive_lambda,
     expected_force,
     expected_force_z,
+    passive_model,
     shape_step,
     shape_step_floats,
     solve_control,
@@ -171,3 +172,78 @@ def test_float_forms_equal_the_array_forms() -> None:
         assert np.array_equal(shape_step(u, *args), shape_step_floats(u.tolist(), *args))
     F = np.array([0.0, 0.0, -29.5, 0.0, 0.0, 0.0])
     assert expected_force(F, 1.0, -30.0)[2] == expected_force_z(-29.5, 1.0, -30.0) == -30.0
+
+
+def _with_positive_gains(rng: np.random.Generator) -> np.ndarray:
+    """A random G whose translational control gains straddle the floor: one positive (a
+    snap-through's), one between -floor and 0, one well below."""
+    G = rng.normal(size=(6, 19))
+    G[0, 12], G[1, 13], G[2, 14] = 0.7, -0.03, -2.0
+    return G
+
+
+def test_passive_model_clamps_only_the_translational_control_gains() -> None:
+    rng = np.random.default_rng(3)
+    G = _with_positive_gains(rng)
+    out = passive_model(G, 0.1)
+    assert (out[0, 12], out[1, 13], out[2, 14]) == (-0.1, -0.1, -2.0)
+    mask = np.ones_like(G, dtype=bool)
+    mask[[0, 1], [12, 13]] = False
+    assert np.array_equal(out[mask], G[mask])  # everything else bit for bit
+    assert G[0, 12] == 0.7  # a copy: the learned model is not changed
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="stiffness_floor"):
+            passive_model(G, bad)
+    with pytest.raises(ValueError, match="stiffness_floor"):
+        ControlSolver(LinearForceModel(), stiffness_floor=-1.0)
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("lam", [1e-3, 0.1, 10.0])
+def test_floored_solver_equals_lstsq_on_the_passive_model(seed: int, lam: float) -> None:
+    rng = np.random.default_rng(100 + seed)
+    model = LinearForceModel(G0=_with_positive_gains(rng))
+    solver = ControlSolver(model, stiffness_floor=0.1)
+    p, F, p_t = (rng.normal(size=6) for _ in range(3))
+    fz = float(rng.normal())
+    ref = _lstsq_u(passive_model(model.G, 0.1), p, F, fz, p_t, lam, 1e-8)
+    direct = solver.solve(p.tolist(), F.tolist(), fz, p_t.tolist(), lam, 1e-8)
+    cached = solver.solve(p.tolist(), F.tolist(), fz, p_t.tolist(), lam, 1e-8)
+    F_exp = np.zeros(6)
+    F_exp[2] = fz
+    reference = solve_control(model.G, p, F, F_exp, p_t, lam, 1e-8, stiffness_floor=0.1)
+    # The tolerance of test_control_solver_direct_and_cached_equal_lstsq (same conditioning).
+    for u in (direct, cached, reference):
+        np.testing.assert_allclose(u, ref, rtol=0.0, atol=1e-9)
+    # And not the unfloored solve: the clamp moves u by O(1) here.
+    assert np.abs(np.array(direct) - _lstsq_u(model.G, p, F, fz, p_t, lam, 1e-8)).max() > 1e-3
+
+
+def test_floor_is_bit_identical_when_it_does_not_bind() -> None:
+    rng = np.random.default_rng(8)
+    G = rng.normal(size=(6, 19))
+    G[0, 12], G[1, 13], G[2, 14] = -1.0, -0.5, -0.1  # at or below the floor
+    p, F, p_t = (rng.normal(size=6).tolist() for _ in range(3))
+    for lam in (0.1, 0.1, 1.0):  # direct, cached, direct
+        a = ControlSolver(LinearForceModel(G0=G)).solve(p, F, -4.0, p_t, lam, 1e-8)
+        b = ControlSolver(LinearForceModel(G0=G), 0.1).solve(p, F, -4.0, p_t, lam, 1e-8)
+        assert a == b
+
+
+def test_floor_keeps_the_insertion_going_after_a_snap_through() -> None:
+    """A model that learnt the fall of force past a fin (G_zz > 0) asks the unfloored solve to
+    back off to raise the push; with the floor it goes deeper, as the z normalisation needs."""
+    G = LinearForceModel().G.copy()  # the prior: G_F = I, G_u = -k0 I
+    G[2, 14] = 0.3  # +0.3 N per mm deeper: the post-peak branch of a fin
+    p = [0.0] * 6
+    F = [0.0, 0.0, -5.0, 0.0, 0.0, 0.0]
+    fz_exp = expected_force_z(-5.0, 1.0, -30.0)  # one delta deeper: -6 N
+    t = [0.0] * 6  # the target at the tool: the regulariser pulls u to 0, the force term wins
+    free = ControlSolver(LinearForceModel(G0=G)).solve(p, F, fz_exp, t, 0.1, 1e-8)
+    floored = ControlSolver(LinearForceModel(G0=G), 0.1).solve(p, F, fz_exp, t, 0.1, 1e-8)
+    # Closed form along z (G_u diagonal, the rest decoupled): u_z = g (F_exp - F) / (g^2 + lam)
+    # with g = G_zz: +0.3 gives -3.0 / 0.19 < 0 (hold), -0.1 gives +0.1 / 0.11 > 0 (deeper).
+    assert free[2] == pytest.approx(0.3 * -1.0 / (0.09 + 0.1 + 1e-8), rel=1e-12)
+    assert floored[2] == pytest.approx(-0.1 * -1.0 / (0.01 + 0.1 + 1e-8), rel=1e-12)
+    assert shape_step_floats(free, 0.0, 0.04, 2.0, 0.1)[2] == 0.0  # holds the depth
+    assert shape_step_floats(floored, 0.0, 0.04, 2.0, 0.1)[2] == 0.04  # goes on

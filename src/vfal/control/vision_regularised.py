@@ -71,6 +71,7 @@ def solve_control(
     p_target: FloatArray,
     lambda_reg: float,
     ridge: float = 0.0,
+    stiffness_floor: float | None = None,
 ) -> FloatArray:
     """Eq. 2 in closed form: the control u (6,) [mm | deg].
 
@@ -82,13 +83,37 @@ def solve_control(
         p_target: (6,) predicted target pose at execution time [mm | deg].
         lambda_reg: lambda >= 0 [N^2/mm^2].
         ridge: Added to the diagonal [N^2/mm^2] (numerical, keeps lambda = 0 solvable).
+        stiffness_floor: The passivity floor [N/mm] (:func:`passive_model`), None: off.
     """
+    if stiffness_floor is not None:
+        G = passive_model(G, stiffness_floor)
     Gu = G[:, 12:18]
     c = G.dot(np.concatenate((p_prev, F_prev, _ZERO_U_ONE)))  # G_p p + G_F F + g
     M = Gu.T.dot(Gu)
     M += (lambda_reg + ridge) * _EYE6
     rhs = Gu.T.dot(F_expected - c) + lambda_reg * (p_target - p_prev)
     return _spd_solve(M, rhs)  # M is symmetric positive definite when lambda + ridge > 0
+
+
+_TRANSLATIONAL_GAINS = ((0, CONTROL.start), (1, CONTROL.start + 1), (2, CONTROL.start + 2))
+"""(row, column) of G_u's translational diagonal in G: force x, y, z against control x, y, z."""
+
+
+def passive_model(G: FloatArray, stiffness_floor: float) -> FloatArray:
+    """A copy of ``G`` (6, 19) whose translational control gains are at most ``-floor``.
+
+    In the reaction convention a passive contact pushes back: moving the tool by +u along an
+    axis lowers the force on it along that axis, so each of G_u's translational diagonal
+    entries is <= 0 (the diagonal of -K for a stiffness K that is positive semi-definite). The
+    solve uses the model with those entries at most ``-stiffness_floor`` [N/mm]; the learned
+    model keeps its own values (a fin's snap-through teaches a positive G_zz for a while).
+    """
+    if not stiffness_floor >= 0.0:  # NaN fails too
+        raise ValueError(f"stiffness_floor must be >= 0 [N/mm], got {stiffness_floor}")
+    out = np.array(G, dtype=np.float64)
+    for i, j in _TRANSLATIONAL_GAINS:
+        out[i, j] = min(out[i, j], -stiffness_floor)
+    return out
 
 
 def _spd_solve(M: FloatArray, rhs: FloatArray) -> FloatArray:
@@ -107,10 +132,14 @@ class ControlSolver:
 
     Args:
         model: The contact model whose ``G`` (and ``version``) the solve reads.
+        stiffness_floor: The passivity floor [N/mm] (:func:`passive_model`), None: off.
     """
 
-    def __init__(self, model: LinearForceModel) -> None:
+    def __init__(self, model: LinearForceModel, stiffness_floor: float | None = None) -> None:
+        if stiffness_floor is not None and not stiffness_floor >= 0.0:
+            raise ValueError(f"stiffness_floor must be >= 0 [N/mm] or None, got {stiffness_floor}")
         self.model = model
+        self._floor = stiffness_floor
         self._key: tuple[int, float, float] | None = None
         self._L: FloatArray | None = None
         self._mu, self._mu_eye = 0.0, 0.0 * _EYE6  # (lambda + ridge) I of the direct solve
@@ -185,8 +214,18 @@ class ControlSolver:
         d0, d1, d2 = k * (t0 - p0), k * (t1 - p1), k * (t2 - p2)
         d3, d4, d5 = k * (t3 - p3), k * (t4 - p4), k * (t5 - p5)
         T, M, rhs = self._T, self._M, self._rhs
+        W = self._W
         self._W_G[...] = self._G  # np.copyto's copy, without its argument parsing (~0.25 us)
-        self._W_u_T.dot(self._W, T)  # out positional: cheaper to parse than the keyword
+        floor = self._floor
+        if floor is not None:  # passive_model's clamp, on W's copy of G
+            neg = -floor
+            if W[0, 12] > neg:
+                W[0, 12] = neg
+            if W[1, 13] > neg:
+                W[1, 13] = neg
+            if W[2, 14] > neg:
+                W[2, 14] = neg
+        self._W_u_T.dot(W, T)  # out positional: cheaper to parse than the keyword
         self._x[:] = [p0, p1, p2, p3, p4, p5, *F_prev, d0, d1, d2, d3, d4, d5, 1.0, -F_expected_z]
         T.dot(self._x, rhs)
         np.add(self._T_u, self._mu_eye, out=M)
@@ -201,7 +240,7 @@ class ControlSolver:
         return [d0 - v0, d1 - v1, d2 - v2, d3 - v3, d4 - v4, d5 - v5]
 
     def _factor(self, lambda_reg: float, ridge: float) -> FloatArray:
-        G = self.model.G
+        G = self.model.G if self._floor is None else passive_model(self.model.G, self._floor)
         Gu = G[:, CONTROL]
         M = Gu.T.dot(Gu) + (lambda_reg + ridge) * _EYE6
         K = _spd_solve(M, np.hstack((Gu.T, lambda_reg * _EYE6)))
