@@ -12,7 +12,7 @@ from vfal.control.vision_regularised import (
     adaptive_lambda,
     expected_force,
     expected_force_z,
-    passive_model,
+    floored_model,
     shape_step,
     shape_step_floats,
     solve_control,
@@ -175,43 +175,45 @@ def test_float_forms_equal_the_array_forms() -> None:
 
 
 def _with_positive_gains(rng: np.random.Generator) -> np.ndarray:
-    """A random G whose translational control gains straddle the floor: one positive (a
-    snap-through's), one between -floor and 0, one well below."""
+    """A random G whose z-z control gain is positive (a snap-through's) and whose lateral gains
+    straddle the floor (which must leave them alone)."""
     G = rng.normal(size=(6, 19))
-    G[0, 12], G[1, 13], G[2, 14] = 0.7, -0.03, -2.0
+    G[0, 12], G[1, 13], G[2, 14] = 0.7, -0.03, 0.4
     return G
 
 
-def test_passive_model_clamps_only_the_translational_control_gains() -> None:
+def test_floored_model_clamps_only_the_axial_control_gain() -> None:
     rng = np.random.default_rng(3)
     G = _with_positive_gains(rng)
-    out = passive_model(G, 0.1)
-    assert (out[0, 12], out[1, 13], out[2, 14]) == (-0.1, -0.1, -2.0)
+    out = floored_model(G, 0.1)
+    assert out[2, 14] == -0.1
     mask = np.ones_like(G, dtype=bool)
-    mask[[0, 1], [12, 13]] = False
-    assert np.array_equal(out[mask], G[mask])  # everything else bit for bit
-    assert G[0, 12] == 0.7  # a copy: the learned model is not changed
+    mask[2, 14] = False
+    assert np.array_equal(out[mask], G[mask])  # everything else bit for bit, lateral included
+    assert G[2, 14] == 0.4  # a copy: the learned model is not changed
+    G[2, 14] = -2.0
+    assert floored_model(G, 0.1)[2, 14] == -2.0  # below the floor: as learned
     for bad in (-0.1, float("nan")):
-        with pytest.raises(ValueError, match="stiffness_floor"):
-            passive_model(G, bad)
-    with pytest.raises(ValueError, match="stiffness_floor"):
-        ControlSolver(LinearForceModel(), stiffness_floor=-1.0)
+        with pytest.raises(ValueError, match="axial_floor"):
+            floored_model(G, bad)
+    with pytest.raises(ValueError, match="axial_floor"):
+        ControlSolver(LinearForceModel(), axial_floor=-1.0)
 
 
 @pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize("lam", [1e-3, 0.1, 10.0])
-def test_floored_solver_equals_lstsq_on_the_passive_model(seed: int, lam: float) -> None:
+def test_floored_solver_equals_lstsq_on_the_floored_model(seed: int, lam: float) -> None:
     rng = np.random.default_rng(100 + seed)
     model = LinearForceModel(G0=_with_positive_gains(rng))
-    solver = ControlSolver(model, stiffness_floor=0.1)
+    solver = ControlSolver(model, axial_floor=0.1)
     p, F, p_t = (rng.normal(size=6) for _ in range(3))
     fz = float(rng.normal())
-    ref = _lstsq_u(passive_model(model.G, 0.1), p, F, fz, p_t, lam, 1e-8)
+    ref = _lstsq_u(floored_model(model.G, 0.1), p, F, fz, p_t, lam, 1e-8)
     direct = solver.solve(p.tolist(), F.tolist(), fz, p_t.tolist(), lam, 1e-8)
     cached = solver.solve(p.tolist(), F.tolist(), fz, p_t.tolist(), lam, 1e-8)
     F_exp = np.zeros(6)
     F_exp[2] = fz
-    reference = solve_control(model.G, p, F, F_exp, p_t, lam, 1e-8, stiffness_floor=0.1)
+    reference = solve_control(model.G, p, F, F_exp, p_t, lam, 1e-8, axial_floor=0.1)
     # The tolerance of test_control_solver_direct_and_cached_equal_lstsq (same conditioning).
     for u in (direct, cached, reference):
         np.testing.assert_allclose(u, ref, rtol=0.0, atol=1e-9)
@@ -222,7 +224,7 @@ def test_floored_solver_equals_lstsq_on_the_passive_model(seed: int, lam: float)
 def test_floor_is_bit_identical_when_it_does_not_bind() -> None:
     rng = np.random.default_rng(8)
     G = rng.normal(size=(6, 19))
-    G[0, 12], G[1, 13], G[2, 14] = -1.0, -0.5, -0.1  # at or below the floor
+    G[0, 12], G[1, 13], G[2, 14] = 0.5, -0.05, -0.1  # z at the floor, the lateral ones free
     p, F, p_t = (rng.normal(size=6).tolist() for _ in range(3))
     for lam in (0.1, 0.1, 1.0):  # direct, cached, direct
         a = ControlSolver(LinearForceModel(G0=G)).solve(p, F, -4.0, p_t, lam, 1e-8)

@@ -143,14 +143,13 @@ class InsertionConfig(_Frozen):
     solve_ridge: float = Field(1e-8, ge=0.0, le=1.0)
     """Tikhonov term added to G_u'G_u so that lambda = 0 stays solvable [N^2/mm^2] (chosen:
     numerical only, 1e-8 of the prior's k0^2 = 1 (N/mm)^2)."""
-    stiffness_floor_n_per_mm: float | None = Field(0.1, ge=0.0, le=1e4)
-    """Passivity floor of the solve [N/mm]: the solve uses G_u with each translational diagonal
-    entry (force x, y, z against control x, y, z) at most ``-floor``; the learned model itself
-    is not changed. None: the learned G_u as it is (the paper's literal solve). (Chosen: a
-    passive contact's stiffness is not negative along an axis, but a fin's snap-through, where
-    the push force falls as the nut goes deeper, teaches LML a positive G_zz, and the solve then
-    holds the depth: the insertion stalls. 0.1 N/mm = a tenth of the prior's k0; docs/control.md
-    "The passivity floor".)"""
+    axial_stiffness_floor_n_per_mm: float | None = Field(0.1, ge=0.0, le=1e4)
+    """Floor of the axial stiffness the solve uses [N/mm]: G_u's z-z entry (the push against the
+    z step) at most ``-floor`` in the solve; the learned model itself is not changed. None: the
+    learned G_u as it is (the paper's literal solve). (Chosen: a fin's snap-through, where the
+    push falls as the nut goes deeper, teaches LML a positive G_zz, and the solve then holds the
+    depth: the insertion stalls. 0.1 N/mm = a tenth of the prior's k0; docs/control.md "The
+    axial stiffness floor".)"""
     control_rotation: bool = True
     """Let the solve rotate the tool; False keeps the orientation of contact (chosen: on)."""
     lift_height_m: float = Field(0.03, gt=0.0, le=0.5)

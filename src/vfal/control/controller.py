@@ -210,7 +210,7 @@ class VFALController:
             else TargetFilter(c.target_filter.model_copy(update={"compensate_latency": False}))
         )
         self.model = LinearForceModel(config=c.lml)
-        self.solver = ControlSolver(self.model, c.insertion.stiffness_floor_n_per_mm)
+        self.solver = ControlSolver(self.model, c.insertion.axial_stiffness_floor_n_per_mm)
         self.fins = FinPeakDetector(c.fin_peaks)
         self.tracker = ApproachTracker(c.tracker)
         self.stages = StageMachine(

@@ -71,7 +71,7 @@ def solve_control(
     p_target: FloatArray,
     lambda_reg: float,
     ridge: float = 0.0,
-    stiffness_floor: float | None = None,
+    axial_floor: float | None = None,
 ) -> FloatArray:
     """Eq. 2 in closed form: the control u (6,) [mm | deg].
 
@@ -83,10 +83,10 @@ def solve_control(
         p_target: (6,) predicted target pose at execution time [mm | deg].
         lambda_reg: lambda >= 0 [N^2/mm^2].
         ridge: Added to the diagonal [N^2/mm^2] (numerical, keeps lambda = 0 solvable).
-        stiffness_floor: The passivity floor [N/mm] (:func:`passive_model`), None: off.
+        axial_floor: The axial stiffness floor [N/mm] (:func:`floored_model`), None: off.
     """
-    if stiffness_floor is not None:
-        G = passive_model(G, stiffness_floor)
+    if axial_floor is not None:
+        G = floored_model(G, axial_floor)
     Gu = G[:, 12:18]
     c = G.dot(np.concatenate((p_prev, F_prev, _ZERO_U_ONE)))  # G_p p + G_F F + g
     M = Gu.T.dot(Gu)
@@ -95,24 +95,24 @@ def solve_control(
     return _spd_solve(M, rhs)  # M is symmetric positive definite when lambda + ridge > 0
 
 
-_TRANSLATIONAL_GAINS = ((0, CONTROL.start), (1, CONTROL.start + 1), (2, CONTROL.start + 2))
-"""(row, column) of G_u's translational diagonal in G: force x, y, z against control x, y, z."""
+_G_ZZ = (2, CONTROL.start + 2)
+"""(row, column) of G_u's z-z entry in G: the push against the z step."""
 
 
-def passive_model(G: FloatArray, stiffness_floor: float) -> FloatArray:
-    """A copy of ``G`` (6, 19) whose translational control gains are at most ``-floor``.
+def floored_model(G: FloatArray, axial_floor: float) -> FloatArray:
+    """A copy of ``G`` (6, 19) whose z-z control gain is at most ``-axial_floor`` [N/mm].
 
-    In the reaction convention a passive contact pushes back: moving the tool by +u along an
-    axis lowers the force on it along that axis, so each of G_u's translational diagonal
-    entries is <= 0 (the diagonal of -K for a stiffness K that is positive semi-definite). The
-    solve uses the model with those entries at most ``-stiffness_floor`` [N/mm]; the learned
-    model keeps its own values (a fin's snap-through teaches a positive G_zz for a while).
+    In the reaction convention a nut pushed into its hole is pushed back harder the deeper it
+    goes: G_zz <= 0. Only a fin's snap-through breaks that (past its peak the push falls as the
+    nut goes deeper), and LML, fitting those cycles, can learn G_zz > 0; eq. 2 then answers
+    "one delta more push" with "back off". The solve uses this copy; the learned model keeps its
+    own values. The lateral gains are left as learned: along a base that yields (the 1D
+    carriage on its track) the stiffness the tool meets can be near zero.
     """
-    if not stiffness_floor >= 0.0:  # NaN fails too
-        raise ValueError(f"stiffness_floor must be >= 0 [N/mm], got {stiffness_floor}")
+    if not axial_floor >= 0.0:  # NaN fails too
+        raise ValueError(f"axial_floor must be >= 0 [N/mm], got {axial_floor}")
     out = np.array(G, dtype=np.float64)
-    for i, j in _TRANSLATIONAL_GAINS:
-        out[i, j] = min(out[i, j], -stiffness_floor)
+    out[_G_ZZ] = min(out[_G_ZZ], -axial_floor)
     return out
 
 
@@ -132,14 +132,14 @@ class ControlSolver:
 
     Args:
         model: The contact model whose ``G`` (and ``version``) the solve reads.
-        stiffness_floor: The passivity floor [N/mm] (:func:`passive_model`), None: off.
+        axial_floor: The axial stiffness floor [N/mm] (:func:`floored_model`), None: off.
     """
 
-    def __init__(self, model: LinearForceModel, stiffness_floor: float | None = None) -> None:
-        if stiffness_floor is not None and not stiffness_floor >= 0.0:
-            raise ValueError(f"stiffness_floor must be >= 0 [N/mm] or None, got {stiffness_floor}")
+    def __init__(self, model: LinearForceModel, axial_floor: float | None = None) -> None:
+        if axial_floor is not None and not axial_floor >= 0.0:
+            raise ValueError(f"axial_floor must be >= 0 [N/mm] or None, got {axial_floor}")
         self.model = model
-        self._floor = stiffness_floor
+        self._floor = axial_floor
         self._key: tuple[int, float, float] | None = None
         self._L: FloatArray | None = None
         self._mu, self._mu_eye = 0.0, 0.0 * _EYE6  # (lambda + ridge) I of the direct solve
@@ -217,14 +217,8 @@ class ControlSolver:
         W = self._W
         self._W_G[...] = self._G  # np.copyto's copy, without its argument parsing (~0.25 us)
         floor = self._floor
-        if floor is not None:  # passive_model's clamp, on W's copy of G
-            neg = -floor
-            if W[0, 12] > neg:
-                W[0, 12] = neg
-            if W[1, 13] > neg:
-                W[1, 13] = neg
-            if W[2, 14] > neg:
-                W[2, 14] = neg
+        if floor is not None and W[_G_ZZ] > -floor:  # floored_model's clamp, on W's copy of G
+            W[_G_ZZ] = -floor
         self._W_u_T.dot(W, T)  # out positional: cheaper to parse than the keyword
         self._x[:] = [p0, p1, p2, p3, p4, p5, *F_prev, d0, d1, d2, d3, d4, d5, 1.0, -F_expected_z]
         T.dot(self._x, rhs)
@@ -240,7 +234,7 @@ class ControlSolver:
         return [d0 - v0, d1 - v1, d2 - v2, d3 - v3, d4 - v4, d5 - v5]
 
     def _factor(self, lambda_reg: float, ridge: float) -> FloatArray:
-        G = self.model.G if self._floor is None else passive_model(self.model.G, self._floor)
+        G = self.model.G if self._floor is None else floored_model(self.model.G, self._floor)
         Gu = G[:, CONTROL]
         M = Gu.T.dot(Gu) + (lambda_reg + ridge) * _EYE6
         K = _spd_solve(M, np.hstack((Gu.T, lambda_reg * _EYE6)))
