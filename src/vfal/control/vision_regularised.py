@@ -12,10 +12,12 @@ Eq. 2, with ``G = [G_p | G_F | G_u | g]``, ``s(u) = [p, F, u, 1]`` and ``p_expec
        = (G_u' G_u + lambda I)^-1 [G_u' (F_exp - c) + lambda (p_target - p)],
     c  = G_p p + G_F F + g.
 
-After the solve (:func:`shape_step`): z-speed normalisation, then step clamps. The z component
-is *normalised*, not solved: the solve only says whether to go deeper (its z step relative to
-the hole's own z motion is positive) and the magnitude is the configured insertion speed; a
-non-positive answer holds the depth relative to the hole. The prior alone asks for
+The solve may use the model with its axial gain floored (:func:`floored_model`: G_zz at most
+``-floor``, so that a learned snap-through does not turn "push one delta more" into "back
+off"). After the solve (:func:`shape_step`): z-speed normalisation, then step clamps. The z
+component is *normalised*, not solved: the solve only says whether to go deeper (its z step
+relative to the hole's own z motion is positive) and the magnitude is the configured insertion
+speed; a non-positive answer holds the depth relative to the hole. The prior alone asks for
 ``delta / k0`` = 1 mm per 8 ms cycle (125 mm/s), so the paper's capped z speed is what sets the
 pace. Lateral and rotational parts are clamped by norm, which keeps their direction (never
 flips a sign).
