@@ -8,7 +8,6 @@ worlds insert (docs/control.md, "The axial stiffness floor").
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -18,8 +17,16 @@ from vfal.control import methods
 from vfal.control.lml import LinearForceModel
 from vfal.scenario import load_scenario
 
-SCENARIO = Path(__file__).parents[2] / "docs/results/limit_stage/1d_saturate.yaml"
 SEEDS = (1000, 1001, 1002, 1003)
+
+
+def _scenario() -> Any:
+    """The built-in 1D scenario with the saturating limit stage (as
+    docs/results/limit_stage/1d_saturate.yaml)."""
+    s = load_scenario("1d")
+    return s.model_copy(
+        update={"controller": s.controller.model_copy(update={"limit_stage": "saturate"})}
+    )
 
 
 def _run(monkeypatch: pytest.MonkeyPatch, floor: float | None) -> tuple[list[Any], float]:
@@ -40,7 +47,7 @@ def _run(monkeypatch: pytest.MonkeyPatch, floor: float | None) -> tuple[list[Any
     with monkeypatch.context() as m:
         m.setattr(trial, "method_config", config)
         m.setattr(LinearForceModel, "update_unchecked", watched)
-        scenario = load_scenario(SCENARIO)
+        scenario = _scenario()
         results = [trial.run_trial(scenario, "vfal", seed) for seed in SEEDS]
     return results, g_zz_max[0]
 
