@@ -226,10 +226,14 @@ def test_floor_is_bit_identical_when_it_does_not_bind() -> None:
     G = rng.normal(size=(6, 19))
     G[0, 12], G[1, 13], G[2, 14] = 0.5, -0.05, -0.1  # z at the floor, the lateral ones free
     p, F, p_t = (rng.normal(size=6).tolist() for _ in range(3))
-    for lam in (0.1, 0.1, 1.0):  # direct, cached, direct
-        a = ControlSolver(LinearForceModel(G0=G)).solve(p, F, -4.0, p_t, lam, 1e-8)
-        b = ControlSolver(LinearForceModel(G0=G), 0.1).solve(p, F, -4.0, p_t, lam, 1e-8)
+    free = ControlSolver(LinearForceModel(G0=G))
+    floored = ControlSolver(LinearForceModel(G0=G), 0.1)
+    # direct, cached (same model and lambda: the factored L), direct again (lambda changed)
+    for lam, cached in ((0.1, False), (0.1, True), (1.0, False)):
+        a = free.solve(p, F, -4.0, p_t, lam, 1e-8)
+        b = floored.solve(p, F, -4.0, p_t, lam, 1e-8)
         assert a == b
+        assert (free._L is not None) == (floored._L is not None) == cached
 
 
 def test_floor_keeps_the_insertion_going_after_a_snap_through() -> None:
