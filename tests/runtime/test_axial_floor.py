@@ -14,7 +14,7 @@ import pytest
 
 import vfal.runtime.trial as trial
 from vfal.control import methods
-from vfal.control.lml import LinearForceModel
+from vfal.control.lml import CONTROL, LinearForceModel
 from vfal.scenario import load_scenario
 
 SEEDS = (1000, 1001, 1002, 1003)
@@ -42,7 +42,7 @@ def _run(monkeypatch: pytest.MonkeyPatch, floor: float | None) -> tuple[list[Any
 
     def watched(self: LinearForceModel, s: Any, y: Any) -> None:
         update(self, s, y)
-        g_zz_max[0] = max(g_zz_max[0], float(self.G[2, 14]))
+        g_zz_max[0] = max(g_zz_max[0], float(self.G[2, CONTROL.start + 2]))  # force z, u_z
 
     with monkeypatch.context() as m:
         m.setattr(trial, "method_config", config)
