@@ -17,7 +17,10 @@ from vfal.control import methods
 from vfal.control.lml import CONTROL, LinearForceModel
 from vfal.scenario import load_scenario
 
-SEEDS = (1000, 1001, 1002, 1003)
+# The first four of the held-out seeds 1000-1019 that the unfloored solve lost there (seventh
+# session's cell, the carriage starting upstream): 10 of the 20 failed, 6 ejected and 4 timed
+# out with the insertion stalled; with the floor all 20 inserted.
+SEEDS = (1000, 1002, 1003, 1007)
 
 
 def _scenario() -> Any:
@@ -55,10 +58,10 @@ def _run(monkeypatch: pytest.MonkeyPatch, floor: float | None) -> tuple[list[Any
 def test_axial_floor_keeps_a_snap_through_insertion_going(monkeypatch: pytest.MonkeyPatch) -> None:
     free, g_free = _run(monkeypatch, None)
     floored, g_floored = _run(monkeypatch, 0.1)
-    # Without the floor: held-out seeds 1000-1019 gave 16 of 20 ejected (seeds 1000-1003 all
-    # four); at least three of these four, a one-seed margin for roundoff-level changes in the
+    # Without the floor: a stalled insertion ends ejected (the base pulls the nut out) or timed
+    # out; at least three of these four, a one-seed margin for roundoff-level changes in the
     # cell that move a knife-edge trial.
-    assert sum(r.failure_reason == "ejected" for r in free) >= 3
+    assert sum(r.failure_reason in ("ejected", "timeout") for r in free) >= 3
     # The mechanism: the learned axial gain turned positive (the prior's is -1 N/mm), in both
     # runs: the floor acts on the solve, not on what LML learns.
     assert g_free > 0.0 and g_floored > 0.0

@@ -8,10 +8,11 @@ nut:
   kind: cylinder
 vision:
   # Fitted to the CAD estimator on the 1d scenario's rendered 320x240 frames with the camera's
-  # D435-class depth noise: fit_position_noise_mm and fit_rotation_noise_deg of
+  # D435-class depth noise, the carriage starting upstream (seventh session; before: 0.084 mm
+  # and 0.121 deg, from its nominal position): fit_position_noise_mm and fit_rotation_noise_deg of
   # MUJOCO_GL=egl OMP_NUM_THREADS=1 python benchmarks/perception.py --json --frames 100 --scenario 1d --resolutions 320x240
-  position_noise_mm: 0.084
-  rotation_noise_deg: 0.121
+  position_noise_mm: 0.156
+  rotation_noise_deg: 0.206
 controller:
   # Sensitivity run: the arm controller enforces its joint limits with the saturating stage
   # (the stock filter on the reference's own state, jerk, acceleration and velocity clamped)

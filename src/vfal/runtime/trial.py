@@ -26,6 +26,7 @@ import numpy as np
 
 from vfal.control import VFALController, method_config
 from vfal.control.stages import Event, Stage
+from vfal.perception.fast_estimator import FieldOfView
 from vfal.runtime.frames import FrameSink, RenderingVision, TappedCamera
 from vfal.runtime.loop import ControlLoop, Cycle
 from vfal.runtime.vision import CadVision, TruthPlusNoiseVision, VisionSource
@@ -123,6 +124,18 @@ class TrialObserver(Protocol):
     def on_event(self, time_s: float, name: str, detail: str = "") -> None: ...
 
 
+def field_of_view(cell: SimCell) -> FieldOfView | None:
+    """Where the cell's camera sees the hole, for the fast estimator (the scenario's
+    ``vision.view_margin_fraction``; None where that is None)."""
+    from vfal.sim.camera import intrinsics_from_fovy
+
+    c, margin = cell.scenario.camera, cell.scenario.vision.view_margin_fraction
+    if margin is None:
+        return None
+    intr = intrinsics_from_fovy(c.width_px, c.height_px, c.fovy_deg)
+    return FieldOfView(cell.camera_pose(), intr, margin * c.height_px)
+
+
 def make_vision(cell: SimCell, estimator: str, frames: TappedCamera | None = None) -> VisionSource:
     """The trial's vision source by name: ``fast`` (truth plus fitted noise and latency) or
     ``cad`` (the CAD estimator on rendered frames, with the simulator's camera pose), both with
@@ -146,7 +159,7 @@ def make_vision(cell: SimCell, estimator: str, frames: TappedCamera | None = Non
         if dT is not None:
             T_bc = cell.camera_pose()
             T_bias = T_bc @ dT @ T_bc.inverse()
-        fast = TruthPlusNoiseVision(scn, cell, cell.rng_vision, T_bias)
+        fast = TruthPlusNoiseVision(scn, cell, cell.rng_vision, T_bias, field_of_view(cell))
         if frames is None:
             return fast
         return RenderingVision(fast, frames, scn.camera.rate_hz)

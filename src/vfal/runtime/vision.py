@@ -8,7 +8,8 @@ Referencing).
 :class:`TruthPlusNoiseVision` is the quick source for large simulated sweeps (the perception
 package's ``fast`` estimator): the simulator's true hole pose at the capture instant, perturbed
 by :class:`vfal.perception.fast_estimator.FastPoseEstimator` (Gaussian position and rotation
-noise, dropped frames), occlusion reported as lost, delivered ``latency_s`` after capture. Its
+noise, dropped frames), occlusion and a hole outside the camera's field of view reported as
+lost, delivered ``latency_s`` after capture. Its
 parameters are the scenario's ``vision`` section. The estimator applies its perturbation to
 whatever pose it is given; here that is the hole's pose in the robot base frame.
 """
@@ -23,7 +24,7 @@ import numpy as np
 from vfal.control import TargetObservation
 from vfal.interfaces import RGBDFrame
 from vfal.perception.estimator import PoseEstimator, to_observation
-from vfal.perception.fast_estimator import FastPoseEstimator
+from vfal.perception.fast_estimator import FastPoseEstimator, FieldOfView
 from vfal.scenario import Scenario
 from vfal.spatial import Pose
 
@@ -76,6 +77,8 @@ class TruthPlusNoiseVision:
         T_bias: A calibration error as the rigid map from the true base frame to the one the
             pipeline believes in (``T_base_camera @ dT @ T_base_camera^-1``), applied to every
             estimate; None for an exact calibration.
+        view: Where the camera sees the hole (the true camera); a capture with the hole's
+            centre outside gives a lost estimate. None: everywhere.
     """
 
     def __init__(
@@ -84,9 +87,11 @@ class TruthPlusNoiseVision:
         oracle: HolePoseOracle,
         rng: np.random.Generator,
         T_bias: Pose | None = None,
+        view: FieldOfView | None = None,
     ):
         v = scenario.vision
         self.T_bias = T_bias
+        self.view = view
         self.schedule = CaptureSchedule(1.0 / scenario.camera.rate_hz)
         self.latency_s = v.latency_s
         self.estimator = FastPoseEstimator(
@@ -113,7 +118,7 @@ class TruthPlusNoiseVision:
         T = self.oracle.hole_pose()
         est = self.estimator.estimate(T, t)  # draws its noise whatever happens next
         avail = t + self.latency_s
-        if self._occluded(t):
+        if self._occluded(t) or (self.view is not None and not self.view.contains(T.position_m)):
             self._in_flight.append(TargetObservation(t, avail, T, lost=True))
             return
         if est.lost:

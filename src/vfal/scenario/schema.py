@@ -229,6 +229,14 @@ class CableConfig(_Strict):
     """Moving mass of the carriage and panel [kg]."""
     speed_jitter: Annotated[float, Field(ge=0, le=1)] = 0.1
     """Relative per-trial variation of the drive speed."""
+    start_upstream_s: NonNegFloat = 3.75
+    """Where the carriage starts: this long of its drive's travel upstream of
+    ``base.hole_position_m``, along the direction a trial draws (speed_mm_s * start_upstream_s
+    [mm]; the robot starts above it) [s]. The experiment's design: half a median trial (7.5 s
+    on the 40 mm/s base, 7.3 s at 80 mm/s), so that the trial's travel is centred on the
+    hole's nominal position, inside the camera's view and the robot's workspace (before the
+    seventh session the carriage started at the nominal position, and at 80 mm/s it left the
+    workspace before most insertions ended; docs/scenarios.md). 0: start there."""
 
 
 class Segment(_Strict):
@@ -391,6 +399,16 @@ class VisionConfig(_Strict):
     """Per-axis std of the calibration's rotation error [deg], drawn once per trial, applied
     about the camera: at the base's 0.65 m range 0.1 deg moves every estimate by 1.1 mm. 0: as
     ``calibration_error_mm``."""
+    view_margin_fraction: Annotated[float, Field(ge=0, lt=0.5)] | None = 0.12
+    """Where the fast estimator sees the hole: only while the hole's centre projects inside
+    the camera's image by at least this fraction of the image height from every edge (and in
+    front of the camera); a frame outside gives a lost estimate, as an occlusion does. Measured
+    with the CAD estimator (docs/perception.md, "Field of view"): in VFAL's closed loop on the
+    1D base (seeds 39 and 50) its tracking was lost with the hole's centre 27-30 px of 240
+    (0.11-0.125 of the height) from the image's bottom edge, the gripper above the hole
+    covering part of the base; on the base alone, with the arm away, it loses the base at 3-6
+    px. None: the fast estimator sees the hole wherever it is (the behaviour before the
+    seventh session)."""
 
 
 class OcclusionEvent(_Strict):

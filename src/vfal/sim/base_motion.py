@@ -46,6 +46,10 @@ class BaseDrive:
             jitter = rng.uniform(-c.speed_jitter, c.speed_jitter)
             direction = rng.choice([-1.0, 1.0])
             self._cable_speed = direction * c.speed_mm_s * (1.0 + jitter) * MM
+            # Upstream along the drawn direction (no draw of its own: the streams are as before).
+            upstream_m = c.speed_mm_s * c.start_upstream_s * MM
+            self.start_m = self.start_m - direction * upstream_m
+            self.setpoint_m = self.start_m.copy()
             # Constant: set once, not on every step, and so is its step v dt (for the last dt).
             self.velocity_m_s[:] = self._cable_speed
             self._cable_dt_s = np.nan
