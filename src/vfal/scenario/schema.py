@@ -69,13 +69,16 @@ class ArmControllerConfig(_Strict):
     position loop); critically damped."""
     velocity_scale: Annotated[float, Field(gt=0, le=1)] = 1.0
     """Fraction of the YAML joint velocity, acceleration and jerk limits the controller uses."""
-    limit_stage: LimitStage = "replan"
-    """How the controller enforces the joint velocity, acceleration and jerk limits: `replan`
-    (Ruckig re-plans toward the stock filter's state each period while a limit binds; the
-    default, which every result in docs/results/ but `limit_stage/` used) or `saturate` (the
-    stock filter runs on the reference's own state with its jerk, acceleration and velocity
-    clamped; it needs `response_time_s` >= 0.15 s, below which its clamped jerk rings).
-    VFAL's results on the compliant base depend on it (docs/sim.md, "The limit stage")."""
+    limit_stage: LimitStage = "saturate"
+    """How the controller enforces the joint velocity, acceleration and jerk limits:
+    `saturate` (the default since the seventh session: the stock filter runs on the
+    reference's own state with its jerk, acceleration and velocity clamped, so it equals the
+    stock filter wherever no limit binds; it needs `response_time_s` >= 0.15 s, below which its
+    clamped jerk rings) or `replan` (Ruckig re-plans toward the stock filter's state each period
+    while a limit binds; the default until the sixth session). Under `replan` the stage acts in
+    every contact period and leaves the filter by millimetres at the tool, and VFAL's results
+    on the 1D base depend on it and on where along the track the insertion happens (docs/sim.md,
+    "The limit stage")."""
 
     @model_validator(mode="after")
     def _saturate_settles(self) -> ArmControllerConfig:
@@ -288,7 +291,9 @@ class BaseConfig(_Strict):
     kind: BaseKind = "fixed"
     """Which base: fixed, cable_1d, motor_3d or human_2d."""
     hole_position_m: tuple[float, float, float] = (0.62, 0.0, 0.10)
-    """Hole entry centre in the robot base frame at t = 0 [m]."""
+    """Nominal hole entry centre in the robot base frame [m]: where the hole is at t = 0 (the
+    start offset aside), except on the 1D base, whose carriage starts upstream of it
+    (``cable.start_upstream_s``)."""
     cable: CableConfig = CableConfig()
     """Used when kind is cable_1d."""
     motor: MotorConfig = MotorConfig()
