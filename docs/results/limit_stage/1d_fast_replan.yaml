@@ -1,4 +1,4 @@
-name: 1d_fast_saturate
+name: 1d_fast_replan
 description: 1D cable-driven base at double speed (paper Experiment 4).
 base:
   kind: cable_1d
@@ -14,8 +14,7 @@ vision:
   position_noise_mm: 0.156
   rotation_noise_deg: 0.206
 controller:
-  # Sensitivity run: the arm controller enforces its joint limits with the saturating stage
-  # (the stock filter on the reference's own state, jerk, acceleration and velocity clamped)
-  # instead of Ruckig's per-period re-planning (docs/sim.md, "The limit stage").
-  # Everything else as the built-in scenario.
-  limit_stage: saturate
+  # Sensitivity run: the arm controller enforces its joint limits with Ruckig re-planning each
+  # period (the default until the sixth session) instead of the saturating stage (docs/sim.md,
+  # "The limit stage"). Everything else as the built-in scenario.
+  limit_stage: replan

@@ -1,4 +1,4 @@
-name: 3d_saturate
+name: 3d_replan
 description: Stiff motorised 3D slider on a piecewise-linear trajectory, cross-fin nut (paper main table, 3D).
 base:
   kind: motor_3d
@@ -11,8 +11,7 @@ vision:
   position_noise_mm: 0.167
   rotation_noise_deg: 0.205
 controller:
-  # Sensitivity run: the arm controller enforces its joint limits with the saturating stage
-  # (the stock filter on the reference's own state, jerk, acceleration and velocity clamped)
-  # instead of Ruckig's per-period re-planning (docs/sim.md, "The limit stage").
-  # Everything else as the built-in scenario.
-  limit_stage: saturate
+  # Sensitivity run: the arm controller enforces its joint limits with Ruckig re-planning each
+  # period (the default until the sixth session) instead of the saturating stage (docs/sim.md,
+  # "The limit stage"). Everything else as the built-in scenario.
+  limit_stage: replan
