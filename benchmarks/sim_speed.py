@@ -63,8 +63,17 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-render", action="store_true")
+    ap.add_argument(
+        "--limit-stage",
+        choices=("saturate", "replan"),
+        help="the arm controller's limit stage (default: the scenario's, saturate)",
+    )
     args = ap.parse_args()
-    cell = SimCell(_still(load_scenario("1d")), seed=0)
+    scn = load_scenario("1d")
+    if args.limit_stage:
+        ctl = scn.controller.model_copy(update={"limit_stage": args.limit_stage})
+        scn = scn.model_copy(update={"controller": ctl})
+    cell = SimCell(_still(scn), seed=0)
     best = None
     for k in range(args.repeats):
         sim_s, wall, phys, steps = trial(cell, seed=k)
