@@ -11,19 +11,21 @@ stages:
    so a target that moves at v is followed with no lag when its velocity is given, and
    ``v * response_time_s`` behind when it is not: the lag of a stock PD position controller
    that the paper measured as 1-2 cm;
-2. the limits: while the filter's state is within the limits the reference is that state;
-   when a limit binds, an online jerk-limited trajectory generator (Ruckig) carries the
+2. the limits (with ``limit_stage="replan"``; the default is ``"saturate"``, below): while
+   the filter's state is within the limits the reference is that state; when a limit binds,
+   an online jerk-limited trajectory generator (Ruckig) carries the
    reference toward the filter's moving state (position, velocity and acceleration) within the
    arm's joint velocity, acceleration and jerk limits
    (crx10ia_l.yaml), with the joint velocity limits scaled so that the tool cannot pass the
    750 mm/s TCP cap in any direction.
 
-With ``limit_stage="saturate"`` (a scenario option; docs/sim.md, "The limit stage") stage 2 is
-instead folded into stage 1: the same filter runs on the reference's own state, its
-acceleration's change per period clamped by the jerk limit, then the acceleration and the
-velocity clamped by theirs. Within the limits the reference is the filter exactly, as with the
-default ``"replan"``; when a limit binds the reference simply lags, where Ruckig's re-planning
-toward the filter's moving state leaves it by millimetres (measured in docs/sim.md). A clamped
+With ``limit_stage="saturate"`` (the default, as the scenario's since the seventh session;
+docs/sim.md, "The limit stage") stage 2 is instead folded into stage 1: the same filter runs
+on the reference's own state, its acceleration's change per period clamped by the jerk limit,
+then the acceleration and the velocity clamped by theirs. Within the limits the reference is
+the filter exactly, as with ``"replan"`` (Ruckig); when a limit binds the reference simply
+lags, where Ruckig's re-planning toward the filter's moving state leaves it by millimetres
+(measured in docs/sim.md). A clamped
 jerk inside a fast loop rings, so this stage needs ``response_time_s`` >= 0.15 s.
 
 The joint servo (in the MuJoCo model) tracks this reference. Pure NumPy and Ruckig: the fake
@@ -115,8 +117,8 @@ class ReferenceFilter:
         tcp_speed_cap_m_s: Collaborative TCP speed cap [m/s] (750 mm/s on the CRX).
         q0: (6,) initial joint positions [rad].
         control_period_s: The period ``advance`` is called with [s].
-        limit_stage: How stage 2 enforces the limits: ``"replan"`` (Ruckig, the default) or
-            ``"saturate"`` (see the module docstring).
+        limit_stage: How stage 2 enforces the limits: ``"saturate"`` (the default) or
+            ``"replan"`` (Ruckig; see the module docstring).
     """
 
     LIMIT_STAGES = ("replan", "saturate")
@@ -131,7 +133,7 @@ class ReferenceFilter:
         tcp_speed_cap_m_s: float,
         q0: FloatArray,
         control_period_s: float = 0.008,
-        limit_stage: str = "replan",
+        limit_stage: str = "saturate",
     ):
         if response_time_s <= 0:
             raise ValueError(f"response_time_s must be > 0, got {response_time_s}")
