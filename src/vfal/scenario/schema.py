@@ -239,7 +239,8 @@ class CableConfig(_Strict):
     on the 40 mm/s base, 7.3 s at 80 mm/s), so that the trial's travel is centred on the
     hole's nominal position, inside the camera's view and the robot's workspace (before the
     seventh session the carriage started at the nominal position, and at 80 mm/s it left the
-    workspace before most insertions ended; docs/scenarios.md). 0: start there."""
+    workspace before most insertions ended; docs/perception.md, "Field of view"). 0: start
+    there."""
 
 
 class Segment(_Strict):
