@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs the project into .venv and runs the main job: the paper's main table in the simulated
-# cell at full size (100 paired trials per cell, 1000 trials: 7 min on a fresh clone on 2 quiet
-# cores; every table is in docs/experiments.md). Results, report and plots go to runs/main/. Extra arguments are passed
+# cell at full size (100 paired trials per cell, 1000 trials: 6-7 min on a fresh clone on 2 quiet
+# cores, 8-9 on a slowed host; every table is in docs/experiments.md). Results, report and plots go to runs/main/. Extra arguments are passed
 # to `vfal bench`.
 source "$(dirname "$0")/_venv.sh"
 .venv/bin/vfal bench main --trials 100 --workers 2 --out runs/main "$@"
