@@ -80,9 +80,10 @@ def test_a_hole_outside_the_view_gives_lost_estimates_and_the_noise_stream_is_un
     no_drops = scn.vision.model_copy(update={"dropout_probability": 0})
     scn = scn.model_copy(update={"vision": no_drops})
     cell = SimCell(scn, 50)
-    assert isinstance(make_vision(cell, "fast"), TruthPlusNoiseVision)
     view = field_of_view(cell)
     assert view is not None
+    wired = make_vision(cell, "fast")  # the trial's own source carries the cell's view
+    assert isinstance(wired, TruthPlusNoiseVision) and isinstance(wired.view, FieldOfView)
     # Two sources on the same noise stream, one with the view and one without.
     seeing = TruthPlusNoiseVision(cell.scenario, cell, np.random.default_rng(1), view=view)
     blind = TruthPlusNoiseVision(cell.scenario, cell, np.random.default_rng(1))
