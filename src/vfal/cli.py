@@ -195,7 +195,9 @@ def run_cmd(
             writer.close()
     if writer is not None:
         typer.echo(f"video: {writer.path} ({writer.frames_written} frames)", err=True)
-    line = result.to_json()
+    from vfal.experiments.environment import environment
+
+    line = {**result.to_json(), "environment": environment(scn)}
     if recorder is not None and record is not None:
         recorder.meta["result"] = line
         _save_recording(recorder, record)
@@ -243,6 +245,14 @@ def bench_cmd(
     ] = 1,
     plots: Annotated[bool, typer.Option(help="Draw the report's figures.")] = True,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    allow_mixed: Annotated[
+        bool,
+        typer.Option(
+            help="Add to a results folder written in another environment (other vfal, "
+            "commit, Python, MuJoCo, NumPy, SciPy or scenario): its trials and the new ones "
+            "are then not paired."
+        ),
+    ] = False,
 ) -> None:
     """Run tables of the paper as a resumable sweep: DIR/results.jsonl, DIR/report.md,
     DIR/plots/. A restarted sweep skips the trials already in DIR/results.jsonl.
@@ -263,6 +273,7 @@ def bench_cmd(
             estimator=estimator,
             record_seeds=record_seeds,
             progress=progress,
+            allow_mixed=allow_mixed,
         )
     except BenchError as err:
         _fail(f"error: {err}")

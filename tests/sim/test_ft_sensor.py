@@ -1,5 +1,7 @@
 """The wrist sensor in the project's convention, its rate, delay, bias and noise."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -101,3 +103,62 @@ def test_fin_force_is_felt_by_the_sensor() -> None:
     # three standard errors of the mean of ~75 noisy samples plus the payload inertia.
     assert fz < -1.0
     assert fz == pytest.approx(cell._fin.force_n, abs=0.3)
+
+
+def test_bore_drag_is_coulomb_and_felt_by_the_sensor() -> None:
+    """Slide the nut with only the first fin's widest point in the bore, in and then out: the
+    true wrench's Fz is the fin's drag against the sliding (-drag in, +drag out), which the
+    cell applies as the fin_drag tendon's friction constraint and MuJoCo's sensor sees."""
+    cell = SimCell(load_scenario("fixed"), seed=0)
+    H = cell.hole_pose()
+    from vfal.spatial import Pose
+
+    z0 = float(cell.geometry.fin_offsets_m[0])
+    period = cell.robot.control_period_s
+    z_cmd = -0.03
+
+    def go(z_to: float, speed: float) -> list[tuple[float, float, float]]:
+        """Commands the tool from where it was to ``z_to`` at ``speed``; per period the tip's
+        depth, the true Fz and the drag level, while only the drag acts (no cone force)."""
+        nonlocal z_cmd
+        n = max(1, round(abs(z_to - z_cmd) / (speed * period)))
+        out = []
+        z_from = z_cmd
+        for k in range(1, n + 1):
+            z_cmd = z_from + (z_to - z_from) * k / n
+            cell.robot.command(H @ Pose(np.array([0.0, 0.0, z_cmd]), np.eye(3)), np.zeros(6))
+            cell.sleep_until(cell.now_s() + period)
+            fin = cell._fin
+            if fin.drag_n > 0.0 and fin.force_n == 0.0:
+                out.append((cell.truth().depth_m, cell.true_wrench_tool()[2], fin.drag_n))
+        return out
+
+    go(z0 - 1e-3, 0.01)
+    hold(cell, 0.5)
+    go(z0 + 0.8e-3, 0.002)  # the first fin snaps past its widest point
+    hold(cell, 0.5)
+    # Out, then in again, with only the first fin's widest point in the bore (the second fin's
+    # cone meets the edge 0.88 mm past it); only samples where no cone force acts count.
+    outward = go(z0 + 0.1e-3, 0.001)
+    hold(cell, 0.5)
+    inward = go(z0 + 0.75e-3, 0.001)
+    drag = inward[-1][2]
+    assert 1.0 <= drag <= 2.0  # one fin of the cylinder nut: 1-2 N
+
+    def sliding(samples: list[tuple[float, float, float]], sign: float) -> list[float]:
+        """Fz where the tip slides at over 0.8 mm/s (the command's 1 mm/s) in the direction
+        ``sign`` (+1 in). Below the level MuJoCo's soft friction constraint lets the tip creep
+        at up to ~0.5 mm/s (measured here), a regularised Coulomb law."""
+        return [
+            fz
+            for (d0, _, _), (d1, fz, _) in itertools.pairwise(samples)
+            if sign * (d1 - d0) > 0.8e-3 * period
+        ]
+
+    out_fz, in_fz = sliding(outward, -1.0), sliding(inward, +1.0)
+    assert len(out_fz) > 20 and len(in_fz) > 20
+    # While it slides the force is the Coulomb level against the sliding, whatever the speed;
+    # the nut's 30 g barely accelerates at 1 mm/s and the core is clear of the bore: 0.05 N.
+    # (Where the command turns, the tip sticks until the spring's force reaches the level.)
+    assert np.allclose(out_fz, drag, atol=0.05)
+    assert np.allclose(in_fz, -drag, atol=0.05)

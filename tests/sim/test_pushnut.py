@@ -28,8 +28,14 @@ def nut(n: int = 8, margin_mm: float = 0.3, retention_n: float = 25.0) -> NutPar
     )
 
 
-def sweep(p: Pushnut, depths: np.ndarray, offset_m: float = 0.0, v: float = 5 * MM) -> np.ndarray:
-    return np.array([p.evaluate(d, v, offset_m, 0.0).force_n for d in depths])
+def sweep(p: Pushnut, depths: np.ndarray, offset_m: float = 0.0) -> np.ndarray:
+    """The resistance met pushing in: the positional force less the bore drag (which the
+    simulator's friction constraint makes oppose the inward sliding)."""
+    out = []
+    for d in depths:
+        r = p.evaluate(d, offset_m, 0.0)
+        out.append(r.force_n - r.drag_n)
+    return np.array(out)
 
 
 def test_one_peak_per_fin_aligned() -> None:
@@ -56,7 +62,7 @@ def test_peak_grows_with_misalignment() -> None:
 def test_offset_beyond_fold_margin_jams_with_a_monotone_rise() -> None:
     p = Pushnut(nut(margin_mm=0.25))
     depths = np.linspace(3.0 * MM, 6.0 * MM, 600)
-    res = [p.evaluate(d, 5 * MM, 0.35 * MM, 0.0) for d in depths]
+    res = [p.evaluate(d, 0.35 * MM, 0.0) for d in depths]
     f = np.array([r.force_n for r in res])
     jammed = np.array([r.jammed for r in res])
     assert jammed.any()
@@ -70,13 +76,13 @@ def test_retention_then_pop_out_counts_a_disengagement() -> None:
     p = Pushnut(nut(n=1, retention_n=20.0))  # one fin: no neighbour loads the nut
     z0 = float(p.p.fin_offsets_m[0])
     t = p.p.panel_thickness_m
-    p.evaluate(z0 + t + 0.1 * MM, 5 * MM, 0.0, 0.0)  # first fin through
+    p.evaluate(z0 + t + 0.1 * MM, 0.0, 0.0)  # first fin through
     assert p.fins_outside() == 0
     # Pulled back 0.5 mm: back face loaded 30 N/mm * 0.5 mm = 15 N < 20 N retention.
-    r = p.evaluate(z0 + t - 0.5 * MM, -5 * MM, 0.0, 0.0)
+    r = p.evaluate(z0 + t - 0.5 * MM, 0.0, 0.0)
     assert r.force_n > 14.0 and p.fins_outside() == 0
     # Pulled back 1 mm: 30 N > 20 N, the fin pops out.
-    p.evaluate(z0 + t - 1.0 * MM, -5 * MM, 0.0, 0.0)
+    p.evaluate(z0 + t - 1.0 * MM, 0.0, 0.0)
     assert p.fins_outside() == 1 and p.disengagements == 1
 
 
@@ -84,10 +90,10 @@ def test_lateral_load_weakens_retention() -> None:
     p = Pushnut(nut(n=1, retention_n=20.0))  # one fin: no neighbour loads the nut
     z0 = float(p.p.fin_offsets_m[0])
     t = p.p.panel_thickness_m
-    p.evaluate(z0 + t + 0.1 * MM, 5 * MM, 0.0, 0.0)
+    p.evaluate(z0 + t + 0.1 * MM, 0.0, 0.0)
     # 15 N back load holds without lateral load (above), pops with 30 N of lateral load
     # (retention 20 N * (1 - 30 / 40) = 5 N).
-    p.evaluate(z0 + t - 0.5 * MM, -5 * MM, 0.0, 30.0)
+    p.evaluate(z0 + t - 0.5 * MM, 0.0, 30.0)
     assert p.disengagements == 1
 
 

@@ -42,8 +42,11 @@ in place) applies both:
 
     [G; Sigma] <- [G; Sigma-] - r r_Sigma',   r = [G s - y; Sigma- s] / sqrt(c)
 
-(``r_Sigma`` its last 19 entries). The Sigma part ``-r_i r_j`` is the same product for (i, j)
-and (j, i), so Sigma stays exactly symmetric, and it is a PSD-preserving downdate up to
+(``r_Sigma`` its last 19 entries). The Sigma part ``-r_i r_j`` is symmetric in exact
+arithmetic, but BLAS does not promise to round entry (i, j) as it rounds (j, i): a vectorised
+``dger`` fuses the multiply-add in some lanes and not in others, so the two can differ in the
+last bit. Sigma is therefore symmetrised after each update, ``(Sigma + Sigma') / 2``, which is
+exactly symmetric on any machine (IEEE addition commutes). The downdate is PSD-preserving up to
 roundoff (``Sigma- - k k'`` is the posterior covariance itself, not a difference of two
 estimates); tests/control/test_lml.py checks both over 10^5 near-degenerate updates.
 """
@@ -155,6 +158,8 @@ class LinearForceModel:
         self._r = np.empty(N_WRENCH + N_STATE)
         self._r_G = self._r[:N_WRENCH]
         self._r_Sigma = self._r[N_WRENCH:]
+        self._Sigma_w = self._GS[N_WRENCH:]  # the writable view the symmetrisation writes
+        self._Sigma_sym = np.empty((N_STATE, N_STATE))  # scratch for Sigma + Sigma'
         self.version = 0
         self.Q = cfg.q_fraction_per_cycle * self._Sigma0 if Q is None else Q
         self.reset()
@@ -226,6 +231,10 @@ class LinearForceModel:
         # Arguments positional, (alpha, x, y, incx, incy, a, overwrite_x, overwrite_y,
         # overwrite_a): f2py's keyword parsing costs ~0.4 us a call.
         _dger(-1.0, r, r_Sigma, 1, 1, GS, 1, 1, 1)
+        # Exact symmetry by construction, whatever the BLAS rounds (module docstring).
+        S, S2 = self._Sigma_w, self._Sigma_sym
+        np.add(S, S.T, out=S2)
+        np.multiply(S2, 0.5, out=S)
         self.version += 1
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from vfal.experiments.claims import DECISION_RULES, Verdict, evaluate_claims
+from vfal.experiments.environment import environment_md
 from vfal.experiments.paper import paper_entry
 from vfal.experiments.recording import Recording, load_recording
 from vfal.experiments.results import RESULTS_FILE, iter_cell_rows, read_rows
@@ -236,6 +237,7 @@ def write_report(
     for t in tables:
         md += _table_md(t, rows)
     md += _claims_md(rows)
+    md += environment_md(rows)
     if plots and rows:
         md += ["## Figures", ""]
         for p in make_plots(out_dir, rows):

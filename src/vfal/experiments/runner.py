@@ -22,6 +22,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from vfal.experiments.environment import environment, mixed_environment
 from vfal.experiments.results import RESULTS_FILE, Key, ResultsWriter, row_key
 from vfal.experiments.tables import TableDef, get_table
 
@@ -348,6 +349,7 @@ def run_sweep(
     limit: int | None = None,
     progress: bool = False,
     trial_fn: TrialFn = run_spec,
+    allow_mixed: bool = False,
 ) -> SweepSummary:
     """Runs the trials of ``tables`` not yet in ``out_dir/results.jsonl``.
 
@@ -362,6 +364,9 @@ def run_sweep(
         limit: Run at most this many trials, then stop (a sweep cut short, for tests).
         progress: Show a progress bar.
         trial_fn: Runs one spec (module-level, so the workers can import it).
+        allow_mixed: Resume into a folder whose lines were written in another environment
+            (vfal.experiments.environment); by default that is refused, since trials from two
+            environments are not paired.
 
     Raises:
         BenchError: bad input, before any trial runs.
@@ -371,8 +376,17 @@ def run_sweep(
     if workers < 1:
         raise BenchError(f"--workers must be >= 1, got {workers}")
     planned = plan(tables, trials, estimator, out_dir, record_seeds)
+    envs = _environments(planned)
     check_out_dir(out_dir)
     with ResultsWriter(out_dir) as writer:
+        if not allow_mixed:
+            why = mixed_environment(writer.rows, envs)
+            if why is not None:
+                raise BenchError(
+                    f"'{out_dir}' holds results from another environment ({why}): trials "
+                    "from two environments are not paired; use another --out, or "
+                    "--allow-mixed to add to it anyway"
+                )
         for r in writer.rows:
             if r.get("estimator") != estimator:
                 raise BenchError(
@@ -424,17 +438,27 @@ def run_sweep(
                     differing += _differs(line, by_trial[spec.trial_key])
                 else:
                     crashed += bool(line.get("crashed"))
+                    env = envs[spec.scenario]
                     for t in tables_of[spec.trial_key]:
-                        writer.append({"table": t, **line})
+                        writer.append({"table": t, **line, "environment": env})
                 advance(spec, line)
     return SweepSummary(
         out_dir, len(planned), skipped, reused, len(specs), crashed, len(rerecord), differing
     )
 
 
+def _environments(planned: list[PlannedTrial]) -> dict[str, dict[str, Any]]:
+    """The environment object of each planned scenario, by scenario name."""
+    from vfal.scenario import load_scenario
+
+    refs = {p.spec.scenario: p.spec.scenario_ref for p in planned}
+    return {name: environment(load_scenario(ref)) for name, ref in refs.items()}
+
+
 def _differs(line: dict[str, Any], on_file: dict[str, Any]) -> bool:
-    """A rerun's results line against the one on file, wall time and table aside."""
-    volatile = {"wall_s", "table"}
+    """A rerun's results line against the one on file, wall time, table and environment
+    aside."""
+    volatile = {"wall_s", "table", "environment"}
     keys = (set(line) | set(on_file)) - volatile
     return any(line.get(k) != on_file.get(k) for k in keys)
 

@@ -36,6 +36,7 @@ from vfal.sim.base_motion import BaseDrive
 from vfal.sim.mjcf import MM, OCCLUDER_PARKED_M, build_mjcf
 from vfal.sim.position_controller import ReferenceFilter
 from vfal.sim.pushnut import FinForce, Pushnut, draw_nut_params
+from vfal.sim.stability import check_step
 from vfal.spatial import Pose, Wrench
 from vfal.spatial.pose import all_finite, pose_from_arrays
 from vfal.spatial.wrench import wrench_from_array
@@ -150,13 +151,12 @@ class MujocoKinematics:
 
 
 class _TipInHole(NamedTuple):
-    """The nut tip in the hole frame [m, m/s]; ``cross_*``: where the nut axis crosses the
-    panel's top plane."""
+    """The nut tip in the hole frame [m]; ``cross_*``: where the nut axis crosses the panel's
+    top plane."""
 
     x_m: float
     y_m: float
     depth_m: float
-    depth_rate_m_s: float
     cross_x_m: float
     cross_y_m: float
 
@@ -185,6 +185,7 @@ class SimCell:
     """
 
     def __init__(self, scenario: Scenario, seed: int | None = None):
+        check_step(scenario)
         self.scenario = scenario
         self.arm = load_crx10ia_l()
         xml, self.geometry = build_mjcf(scenario, self.arm)
@@ -256,6 +257,7 @@ class SimCell:
             dtype=int,
         )
         self.base_axes = np.array(self.geometry.base_joint_axes, float).reshape(n_base, 3)
+        self.t_drag = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TENDON, "fin_drag"))
         self.b_nut = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "nut"))
         self.b_base = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base"))
         self.b_mount = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "tool_mount"))
@@ -263,7 +265,6 @@ class SimCell:
         self._occluder_mocap = int(m.body_mocapid[b_occ]) if b_occ >= 0 else -1
         self._set_servo_gains(m)
         self._nut_offset_m = float(self.geometry.nut_offset_m)
-        self._vel6 = np.zeros(6)  # scratch for mj_objectVelocity
         self._has_occlusions = bool(self.scenario.occlusions)
         self._payload_mass_kg = float(m.body_subtreemass[self.b_mount])
         self._act_servo = self._act_index(self.a_servo_p)
@@ -306,6 +307,7 @@ class SimCell:
         # fin_z, fin_x, fin_y are declared together, in this order.
         assert list(self.a_fin) == [a0, a0 + 1, a0 + 2]
         self._fin_bias = m.actuator_biasprm[a0 : a0 + 3, :3]
+        self._drag_level_n = m.tendon_frictionloss[self.t_drag : self.t_drag + 1]
         self._fin_force_n = d.actuator_force[a0 : a0 + 3]
         # The integrator states of the servo's and the base drive's position actuators:
         # consecutive entries, so views (basic indexing) that show the live values.
@@ -506,7 +508,7 @@ class SimCell:
 
     def _tip_in_hole_floats(
         self, tip_from_hole: tuple[list[float], float, float, float]
-    ) -> tuple[float, float, float, float, float, float]:
+    ) -> tuple[float, float, float, float, float]:
         """:meth:`_tip_in_hole`'s fields as a plain tuple, from what :meth:`_tip_from_hole`
         returns now. In Python floats: a dozen NumPy calls on 3-vectors would cost more than
         the sums, once per control period."""
@@ -514,12 +516,6 @@ class SimCell:
         p0 = r[0] * x + r[3] * y + r[6] * z
         p1 = r[1] * x + r[4] * y + r[7] * z
         depth = r[2] * x + r[5] * y + r[8] * z
-        vel = self._vel6
-        mujoco.mj_objectVelocity(
-            self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.s_tip, vel, 0
-        )
-        vx, vy, vz = (vel[3:] - self.base_velocity()).tolist()
-        v_depth = r[2] * vx + r[5] * vy + r[8] * vz
         t = self._R_tip.tolist()  # the nut axis is the tip frame's z column
         a0 = r[0] * t[2] + r[3] * t[5] + r[6] * t[8]
         a1 = r[1] * t[2] + r[4] * t[5] + r[7] * t[8]
@@ -528,7 +524,7 @@ class SimCell:
             c0, c1 = p0 - a0 * (depth / a2), p1 - a1 * (depth / a2)
         else:
             c0, c1 = p0, p1
-        return p0, p1, depth, v_depth, c0, c1
+        return p0, p1, depth, c0, c1
 
     def _update_fins(self) -> None:
         tip = self._tip_from_hole()
@@ -539,29 +535,28 @@ class SimCell:
             # Fast path: no fin can touch the panel; the fin actuators apply nothing.
             if not self._fins_idle:
                 self._fin_bias[:] = 0.0
+                self._drag_level_n[0] = 0.0
                 self._fin = FinForce(0.0, 0.0, 0.0, 0.0, False)
                 self.jammed = False
                 self._fins_idle = True
             return
         self._fins_idle = False
-        p0, p1, depth, v_depth, c0, c1 = self._tip_in_hole_floats(tip)
+        p0, p1, depth, c0, c1 = self._tip_in_hole_floats(tip)
         offset = math.hypot(c0, c1)
-        fin = self.pushnut.evaluate(depth, v_depth, offset, self.lateral_spring_force_n())
+        fin = self.pushnut.evaluate(depth, offset, self.lateral_spring_force_n())
         self._fin = fin
         self.jammed = fin.jammed
         k_lat = fin.lateral_stiffness_n_m
-        # Rows fin_z, fin_x, fin_y of force = b0 + b1 * length + b2 * velocity, exact at the
-        # present state. Centring acts about the axis crossing; expressed about the tip's
-        # offset. One write for the three actuators.
+        # Rows fin_z, fin_x, fin_y of force = b0 + b1 * length, exact at the present state.
+        # Centring acts about the axis crossing; expressed about the tip's offset. One write
+        # for the three actuators. No velocity term: the bore drag is the fin_drag tendon's
+        # friction constraint, which MuJoCo's solver resolves at every step.
         self._fin_bias[:] = [
-            [
-                fin.force_n - fin.stiffness_n_m * depth - fin.damping_n_s_m * v_depth,
-                fin.stiffness_n_m,
-                fin.damping_n_s_m,
-            ],
+            [fin.force_n - fin.stiffness_n_m * depth, fin.stiffness_n_m, 0.0],
             [-k_lat * (c0 - p0), -k_lat, 0.0],
             [-k_lat * (c1 - p1), -k_lat, 0.0],
         ]
+        self._drag_level_n[0] = fin.drag_n
 
     def lateral_spring_force_n(self) -> float:
         """Lateral force of the compliant gripper on the nut [N]."""
@@ -656,7 +651,9 @@ class SimCell:
         # The fin model's force acts between nut and base through actuator transmissions,
         # which MuJoCo applies as joint torques: motion is exactly that of an external force
         # at the nut tip, but MuJoCo's sensor (from the tree's body forces) does not see it.
-        # Add it as the external force it is (checked in tests/sim/test_ft_sensor.py).
+        # Add it as the external force it is (checked in tests/sim/test_ft_sensor.py). The bore
+        # drag, the fin_drag tendon's friction constraint, needs no such term: MuJoCo counts
+        # constraint forces among the body forces its sensor sums (tested there too).
         if not self._fins_idle:
             a0, a1, a2 = self._fin_force_n.tolist()
             m = self._R_site_fin_rows

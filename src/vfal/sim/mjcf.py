@@ -44,6 +44,18 @@ ARMATURE_KGM2 = (2.0, 0.5)
 # Rotational inertia of the TPU bowl's moving part about the nut [kg m^2] (~20 g of elastomer
 # at ~5 cm from the axis); keeps the nut's tilt mode near 30 Hz.
 GRIP_HINGE_ARMATURE_KGM2 = 5e-5
+# The fins' bore drag is a friction constraint on a spatial tendon from the nut tip to an anchor
+# this far down the hole's axis: the tendon's length changes with the tip's depth one to one and
+# with a lateral offset e only by e^2 / (2 L) (0.005 um at e = 3 mm), so its friction is the
+# axial Coulomb drag. MuJoCo's constraint solver resolves it at every step, however large its
+# level is against the nut's 30 g, where the same drag as a smoothed, velocity-dependent actuator
+# force (1-2 N over 1 mm/s: 1000-2000 N s/m, 33-67 times the 30 N s/m an explicit 1 ms step
+# takes on 30 g) is stable only if the integrator takes its derivative implicitly, which MuJoCo
+# does for an actuator between two kinematic trees in 4.1.0 and not in 4.2.0 (docs/sim.md).
+FIN_DRAG_ANCHOR_M = 1.0
+# Visual group of the drag's tendon and anchor: MuJoCo draws groups 0-2 by default, and the
+# tendon would cross the camera's view of the panel (in colour and in depth).
+HIDDEN_GROUP = 3
 
 
 def _f(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
@@ -341,6 +353,7 @@ def _base_xml(scn: Scenario, geo: CellGeometry) -> tuple[str, str]:
   <inertial pos="0 0 -0.03" mass="{mass:.6g}" diaginertia="0.005 0.005 0.005"/>
   {"".join(joints)}
   <site name="hole" pos="0 0 0" quat="0 1 0 0" size="0.002"/>
+  <site name="fin_drag_anchor" pos="0 0 {-FIN_DRAG_ANCHOR_M:.9g}" size="0.001" group="{HIDDEN_GROUP}"/>
   {_panel_xml(scn, geo)}
 </body>"""
     return body, "\n".join(actuators)
@@ -434,6 +447,11 @@ def build_mjcf(scn: Scenario, arm: ArmSpec) -> tuple[str, CellGeometry]:
   {fin_act}
   {base_act}
 </actuator>
+<tendon>
+  <spatial name="fin_drag" group="{HIDDEN_GROUP}" frictionloss="0" solreffriction="0.002 1" solimpfriction="0.99 0.999 0.0001 0.5 2">
+    <site site="nut_tip"/><site site="fin_drag_anchor"/>
+  </spatial>
+</tendon>
 <sensor>
   <force name="ft_force" site="ft_site"/>
   <torque name="ft_torque" site="ft_site"/>

@@ -13,7 +13,9 @@ one ``d`` above the tip. Per fin, three phases give one axial force peak:
    rises to ``delta_max = R_f - R_h``; the axial resistance is quadratic in the compression,
    averaged round the ring: ``F = F_pk (delta^2 + e^2 / 2) / delta_max^2`` for a lateral
    offset ``e`` of the nut axis at the panel (so the peak grows with misalignment);
-2. widest point in the bore (``z_j < d < z_j + t``): the fin slides, drag ``F_fric``;
+2. widest point in the bore (``z_j < d < z_j + t``): the fin slides, Coulomb drag of level
+   ``F_fric`` against the sliding direction (returned as ``drag_n``: the simulator applies it
+   as a friction constraint, see :mod:`vfal.sim.cell`);
 3. past the panel (``d > z_j + t``): the fin springs open behind the panel, force 0; it is now
    "through" and holds the nut: pulling back re-loads its flat back face with stiffness
    ``k_back`` until the pull exceeds its retention force (reduced by lateral load), when it pops
@@ -41,7 +43,6 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 K_BACK_N_M = 3.0e4  # stiffness of a through-fin's back face against the panel's lower edge [N/m]
-FRICTION_SMOOTHING_M_S = 1e-3  # drag ramps from 0 to F_fric over this sliding speed [m/s]
 
 
 @dataclass(frozen=True)
@@ -88,13 +89,15 @@ class NutParams:
 class FinForce(NamedTuple):
     """Force on the nut along hole +z and its local linearisation.
 
-    force_n = value at the queried state; stiffness_n_m = dF/dd; damping_n_s_m = dF/dv;
+    force_n = the position-dependent force at the queried state; stiffness_n_m = dF/dd;
+    drag_n: the Coulomb level of the bore drag of the fins sliding in the bore (>= 0; it opposes
+    the sliding velocity, whatever its size, and holds a nut at rest against smaller loads);
     lateral_stiffness_n_m: centring stiffness (force = -k e); jammed: a fin is blocked.
     """
 
     force_n: float
     stiffness_n_m: float
-    damping_n_s_m: float
+    drag_n: float
     lateral_stiffness_n_m: float
     jammed: bool
 
@@ -145,14 +148,11 @@ class Pushnut:
         """The head is on the panel (within 0.2 mm, the head's contact penetration margin)."""
         return depth_m >= self.p.head_depth_m - 2e-4
 
-    def evaluate(
-        self, depth_m: float, velocity_m_s: float, offset_m: float, lateral_load_n: float
-    ) -> FinForce:
+    def evaluate(self, depth_m: float, offset_m: float, lateral_load_n: float) -> FinForce:
         """Force on the nut along hole +z at tip depth ``depth_m`` (below the panel top).
 
         Args:
             depth_m: Tip depth below the panel top [m] (negative above it).
-            velocity_m_s: d(depth)/dt [m/s].
             offset_m: Lateral offset of the nut axis from the hole axis at the panel [m].
             lateral_load_n: Lateral force the gripper puts on the nut [N] (weakens retention).
 
@@ -167,11 +167,9 @@ class Pushnut:
         R_c, R_f, R_h = p.core_radius_m, p.fin_radius_m, p.hole_radius_m
         dmax = R_f - R_h
         slope = (R_f - R_c) / L_c  # radius gained per metre of cone
-        v_ratio = min(1.0, max(-1.0, velocity_m_s / FRICTION_SMOOTHING_M_S))
-        sliding_slow = abs(velocity_m_s) < FRICTION_SMOOTHING_M_S
         keep = max(0.0, 1.0 - abs(lateral_load_n) / p.lateral_release_force_n)
         st = self.state
-        force = stiffness = damping = lateral = 0.0
+        force = stiffness = drag = lateral = 0.0
         jammed = False
         # Snapshots of the state as Python values: fin j reads only its own entries, and
         # before it writes them.
@@ -232,13 +230,10 @@ class Pushnut:
                     stiffness -= k_pk * 2.0 * delta * slope
                 lateral += peak[j] / dmax * (delta / dmax)
             else:
-                # Phase 2: widest point in the bore, drag against the sliding direction.
-                f_fric = self._friction[j]
-                force -= f_fric * v_ratio
-                if sliding_slow:
-                    damping -= f_fric / FRICTION_SMOOTHING_M_S
+                # Phase 2: widest point in the bore, Coulomb drag against the sliding.
+                drag += self._friction[j]
                 lateral += peak[j] / dmax
-        return FinForce(force, stiffness, damping, lateral, jammed)
+        return FinForce(force, stiffness, drag, lateral, jammed)
 
 
 def draw_nut_params(
