@@ -61,7 +61,7 @@ def _rewrite(path: Path, **env_changes: object) -> None:
 @pytest.mark.parametrize(
     "change, match, flagged",
     [
-        ({"mujoco": "4.1.0"}, r"mujoco: '4\.1\.0' on file", "measured in 2 environments"),
+        ({"mujoco": "0.0.0"}, r"mujoco: '0\.0\.0' on file", "measured in 2 environments"),
         ({"scenario_sha256": "0" * 64}, "scenario '1d' changed", "appears with 2 definitions"),
         ({"drop": True}, "carries no environment", "measured in 2 environments"),
     ],
