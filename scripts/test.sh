@@ -4,8 +4,8 @@
 # (they hold 8 ms deadlines against loopback fakes and must not share the cores).
 # Extra arguments select markers for both runs, e.g. `./scripts/test.sh -m slow`.
 source "$(dirname "$0")/_venv.sh"
-.venv/bin/ruff check src tests benchmarks
-.venv/bin/ruff format --check src tests benchmarks
+.venv/bin/ruff check src tests benchmarks scripts
+.venv/bin/ruff format --check src tests benchmarks scripts
 .venv/bin/mypy src/vfal
 marks="not slow"
 if [ "${1:-}" = "-m" ] && [ -n "${2:-}" ]; then

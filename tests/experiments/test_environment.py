@@ -9,6 +9,7 @@ import pytest
 import scipy
 from typer.testing import CliRunner
 
+import vfal
 from vfal.cli import app
 from vfal.experiments import BenchError, read_rows, resolve_tables, run_sweep
 from vfal.experiments.environment import environment, scenario_hash
@@ -23,7 +24,7 @@ def test_environment_names_the_versions_in_use() -> None:
     assert env["mujoco"] == mujoco.__version__
     assert env["numpy"] == np.__version__
     assert env["scipy"] == scipy.__version__
-    assert env["vfal"] == "0.1.0"
+    assert env["vfal"] == vfal.__version__
     assert {"git_commit", "git_dirty", "python", "platform", "scenario_sha256"} <= set(env)
     # Run from a checkout (as the tests are): the commit is a 40-hex SHA.
     assert env["git_commit"] is None or len(env["git_commit"]) == 40
