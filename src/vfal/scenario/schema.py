@@ -71,11 +71,11 @@ class ArmControllerConfig(_Strict):
     """Fraction of the YAML joint velocity, acceleration and jerk limits the controller uses."""
     limit_stage: LimitStage = "saturate"
     """How the controller enforces the joint velocity, acceleration and jerk limits:
-    `saturate` (the default since the seventh session: the stock filter runs on the
+    `saturate` (the default since 2026-12-15: the stock filter runs on the
     reference's own state with its jerk, acceleration and velocity clamped, so it equals the
     stock filter wherever no limit binds; it needs `response_time_s` >= 0.15 s, below which its
     clamped jerk rings) or `replan` (Ruckig re-plans toward the stock filter's state each period
-    while a limit binds; the default until the sixth session). Under `replan` the stage acts in
+    while a limit binds; the default before 2026-12-15). Under `replan` the stage acts in
     every contact period and leaves the filter by millimetres at the tool, and VFAL's results
     on the 1D base depend on it and on where along the track the insertion happens (docs/sim.md,
     "The limit stage")."""
@@ -237,8 +237,8 @@ class CableConfig(_Strict):
     ``base.hole_position_m``, along the direction a trial draws (speed_mm_s * start_upstream_s
     [mm]; the robot starts above it) [s]. The experiment's design: half a median trial (7.5 s
     on the 40 mm/s base, 7.3 s at 80 mm/s), so that the trial's travel is centred on the
-    hole's nominal position, inside the camera's view and the robot's workspace (before the
-    seventh session the carriage started at the nominal position, and at 80 mm/s it left the
+    hole's nominal position, inside the camera's view and the robot's workspace (before
+    2026-12-15 the carriage started at the nominal position, and at 80 mm/s it left the
     workspace before most insertions ended; docs/perception.md, "Field of view"). 0: start
     there."""
 
@@ -413,8 +413,8 @@ class VisionConfig(_Strict):
     1D base (seeds 39 and 50) its tracking was lost with the hole's centre 27-30 px of 240
     (0.11-0.125 of the height) from the image's bottom edge, the gripper above the hole
     covering part of the base; on the base alone, with the arm away, it loses the base at 3-6
-    px. None: the fast estimator sees the hole wherever it is (the behaviour before the
-    seventh session)."""
+    px. None: the fast estimator sees the hole wherever it is (the behaviour before
+    2026-12-15)."""
 
 
 class OcclusionEvent(_Strict):

@@ -19,7 +19,7 @@ stages:
    (crx10ia_l.yaml), with the joint velocity limits scaled so that the tool cannot pass the
    750 mm/s TCP cap in any direction.
 
-With ``limit_stage="saturate"`` (the default, as the scenario's since the seventh session;
+With ``limit_stage="saturate"`` (the default, as the scenario's since 2026-12-15;
 docs/sim.md, "The limit stage") stage 2 is instead folded into stage 1: the same filter runs
 on the reference's own state, its acceleration's change per period clamped by the jerk limit,
 then the acceleration and the velocity clamped by theirs. Within the limits the reference is
