@@ -12,6 +12,6 @@ vision:
   rotation_noise_deg: 0.205
 controller:
   # Sensitivity run: the arm controller enforces its joint limits with Ruckig re-planning each
-  # period (the default until the sixth session) instead of the saturating stage (docs/sim.md,
+  # period (the default until 2026-12-15) instead of the saturating stage (docs/sim.md,
   # "The limit stage"). Everything else as the built-in scenario.
   limit_stage: replan
