@@ -42,7 +42,10 @@ def test_full_setup_talks_only_to_the_cell_addresses(monkeypatch: pytest.MonkeyP
     ):
         data = yaml.safe_load(EXAMPLE.read_text())
         data["controller"] |= {"port": fake.port, "rmi_port": rmi.port}
-        data["ft"] = {"source": "netft", "host": "127.0.0.1", "port": netft.port}
+        data["ft"] = {
+            "source": "netft", "host": "127.0.0.1", "port": netft.port,
+            "http_port": netft.http_port,
+        }  # fmt: skip
         cell = cell_from_dict(data)
         # Patched after the fakes exist: only sockets the drivers open are recorded.
         RecordingSocket.destinations = []
@@ -69,5 +72,6 @@ def test_full_setup_talks_only_to_the_cell_addresses(monkeypatch: pytest.MonkeyP
     allowed = {(h, p) for h, p, _ in cell.addresses()} | {("127.0.0.1", session_port)}
     seen = set(RecordingSocket.destinations)
     assert seen, "the recorder saw nothing: the patch did not take"
-    assert len(seen) == 4  # controller UDP, RMI connect + session ports, Net F/T
+    # controller UDP, RMI connect + session ports, Net F/T RDT and its web server
+    assert len(seen) == 5
     assert seen <= allowed, seen - allowed

@@ -101,7 +101,7 @@ def test_netft_session_scales_transforms_and_zeroes() -> None:
         return bias + (WRENCH_SENSOR if load["on"] else 0.0)
 
     with FakeNetFT(model, rate_hz=500.0, counts_per_force=1e6, counts_per_torque=1e6) as fake:
-        cfg = NetFTConfig(host="127.0.0.1", port=fake.port, sample_rate_hz=500.0)
+        cfg = fake.config(sample_rate_hz=500.0)
         with NetFTSensor(cfg, MOUNT) as sensor:
             assert isinstance(sensor, WrenchSource)
             samples = wait_for(sensor, 50)
@@ -122,7 +122,7 @@ def test_netft_session_scales_transforms_and_zeroes() -> None:
 
 def test_netft_status_fault_drops_samples() -> None:
     with FakeNetFT(lambda t: np.zeros(6), rate_hz=500.0, status_fault_at_s=0.1) as fake:
-        cfg = NetFTConfig(host="127.0.0.1", port=fake.port)
+        cfg = fake.config()
         with NetFTSensor(cfg, MOUNT) as sensor:
             time.sleep(0.3)
             got = sensor.read()
@@ -134,7 +134,11 @@ def test_netft_status_fault_drops_samples() -> None:
 def test_netft_unreachable_is_a_clear_error() -> None:
     with FakeNetFT(lambda t: np.zeros(6)) as fake:
         port = fake.port
-    sensor = NetFTSensor(NetFTConfig(host="127.0.0.1", port=port, reply_timeout_s=0.1), MOUNT)
+    cfg = NetFTConfig(
+        host="127.0.0.1", port=port, reply_timeout_s=0.1, read_calibration=False,
+        counts_per_force=1e6, counts_per_torque=1e6,
+    )  # fmt: skip
+    sensor = NetFTSensor(cfg, MOUNT)
     with pytest.raises(NetFTError, match=f"127.0.0.1:{port}"):
         sensor.start()
 
@@ -170,3 +174,65 @@ def test_stream_motion_force_source(chain: Chain) -> None:
         client.stop()
         client.close()
         assert fake.alarms == []
+
+
+def test_netft_counts_come_from_the_sensors_calibration() -> None:
+    """The sensor serves counts of 2e5 / 4e6: the driver scales by them, not by the 1e6
+    default, and a cell value that disagrees is refused before streaming starts."""
+    load = np.array([2.0, -1.0, 5.0, 0.2, 0.1, -0.3])
+    with FakeNetFT(
+        lambda t: load, rate_hz=500.0, counts_per_force=2e5, counts_per_torque=4e6
+    ) as fake:
+        with NetFTSensor(fake.config(), MOUNT) as sensor:
+            got = wait_for(sensor, 5)
+            assert sensor.calibration is not None
+            assert sensor.calibration.counts_per_force == 2e5
+            # Integer counts at 2e5 per N: 5e-6 N of rounding.
+            np.testing.assert_allclose(got[-1].wrench_tool, MOUNT.to_tool(load), atol=1e-5)
+        with pytest.raises(NetFTError, match=r"ft.counts_per_force: the cell file says 1e\+06"):
+            NetFTSensor(fake.config(counts_per_force=1e6), MOUNT).start()
+        time.sleep(0.05)
+    # Refused before any RDT request: the one start is the first sensor's.
+    assert [r for r in fake.requests if r[0] == CMD_START_REALTIME] == [(CMD_START_REALTIME, 0)]
+
+
+def test_netft_refuses_non_si_units() -> None:
+    with FakeNetFT(lambda t: np.zeros(6), force_unit="lbf", torque_unit="lbf-in") as fake:
+        with pytest.raises(NetFTError, match=r"'lbf'.*N and N m"):
+            NetFTSensor(fake.config(), MOUNT).start()
+
+
+def test_netft_start_request_is_sent_again_when_lost() -> None:
+    with FakeNetFT(lambda t: np.zeros(6), rate_hz=500.0, ignore_starts=2) as fake:
+        with NetFTSensor(fake.config(reply_timeout_s=1.0, start_attempts=5), MOUNT) as sensor:
+            assert wait_for(sensor, 5)
+        starts = [r for r in fake.requests if r[0] == CMD_START_REALTIME]
+        assert len(starts) >= 3  # two ignored, the third answered
+
+
+def test_netft_counts_lost_records_on_rdt_sequence_not_ft_sequence() -> None:
+    """The fake advances ft_sequence by 7000 / 500 = 14 per record, as a real sensor's internal
+    counter does, and drops every 10th record: only the dropped ones count as lost."""
+    with FakeNetFT(lambda t: np.zeros(6), rate_hz=500.0, drop_every=10) as fake:
+        with NetFTSensor(fake.config(), MOUNT) as sensor:
+            time.sleep(0.4)
+            received, lost, last = sensor.records, sensor.lost_records, sensor._last_rdt_seq
+        dropped = fake.dropped
+    # Every record from the first (sequence 0) to the last received was received or lost, and
+    # the lost ones are the fake's drops (the last drop may come after the last record read).
+    assert last is not None and received + lost == last + 1
+    assert lost > 0 and dropped - 1 <= lost <= dropped
+    assert sensor.stale_records == 0
+
+
+def test_netft_drops_late_and_duplicated_records() -> None:
+    sensor = NetFTSensor(
+        NetFTConfig(host="127.0.0.1", read_calibration=False, counts_per_force=1e6,
+                    counts_per_torque=1e6),
+        MOUNT,
+    )  # fmt: skip
+    for seq in (0, 1, 3, 2, 3, 4):
+        sensor._on_datagram(RDTRecord(seq, 14 * seq, 0, (0, 0, 0, 0, 0, 0)).to_bytes())
+    # 0, 1, 3 (2 lost), then 2 (late) and 3 (duplicate) dropped, then 4.
+    assert sensor.records == 4 and sensor.lost_records == 1 and sensor.stale_records == 2
+    assert len(sensor.read()) == 4

@@ -35,7 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from vfal.drivers.fanuc.rmi import RMI_PORT, RMIConfig
 from vfal.drivers.fanuc.stream_motion.client import STREAM_MOTION_PORT, StreamMotionConfig
 from vfal.drivers.ft.mounting import SensorMounting
-from vfal.drivers.ft.netft import RDT_PORT, NetFTConfig
+from vfal.drivers.ft.netft import HTTP_PORT, RDT_PORT, NetFTConfig
 from vfal.drivers.pose_config import PoseConfig
 from vfal.safety import SafetyConfig
 
@@ -106,8 +106,12 @@ class FTSection(BaseModel):
         source: ``stream_motion`` (status type 204), ``netft`` (ATI RDT) or ``none``.
         host: Net F/T IP address (``netft`` only).
         port: Net F/T RDT UDP port.
-        counts_per_force: Net F/T calibration [counts/N].
-        counts_per_torque: Net F/T calibration [counts/(N m)].
+        counts_per_force: Net F/T calibration [counts/N]; unset: the sensor's own, read from
+            its ``/netftapi2.xml`` at start (a given value must agree with it).
+        counts_per_torque: Net F/T calibration [counts/(N m)]; unset: the sensor's own.
+        read_calibration: Read the counts and units from the sensor at start (True), or trust
+            the two fields above (False: both must then be given).
+        http_port: The Net F/T's web server port.
         sample_rate_hz: Net F/T RDT rate set on the sensor [Hz].
         T_tool_sensor: Sensor frame in the tool frame.
         sign: +1 if the sensor reports the environment's push on the tool, -1 if the reaction.
@@ -119,8 +123,10 @@ class FTSection(BaseModel):
     source: Literal["stream_motion", "netft", "none"] = "stream_motion"
     host: str | None = None
     port: int = Field(default=RDT_PORT, ge=1, le=65535)
-    counts_per_force: float = Field(default=1_000_000.0, gt=0.0)
-    counts_per_torque: float = Field(default=1_000_000.0, gt=0.0)
+    counts_per_force: float | None = Field(default=None, gt=0.0)
+    counts_per_torque: float | None = Field(default=None, gt=0.0)
+    read_calibration: bool = True
+    http_port: int = Field(default=HTTP_PORT, ge=1, le=65535)
     sample_rate_hz: float = Field(default=1000.0, gt=0.0, le=7000.0)
     T_tool_sensor: PoseConfig = PoseConfig()
     sign: Literal[1, -1] = 1
@@ -148,6 +154,8 @@ class FTSection(BaseModel):
             port=self.port,
             counts_per_force=self.counts_per_force,
             counts_per_torque=self.counts_per_torque,
+            read_calibration=self.read_calibration,
+            http_port=self.http_port,
             sample_rate_hz=self.sample_rate_hz,
         )
 
@@ -258,6 +266,8 @@ class CellConfig(BaseModel):
             out.append((self.controller.host, self.controller.rmi_port, "tcp"))
         if self.ft.source == "netft" and self.ft.host is not None:
             out.append((self.ft.host, self.ft.port, "udp"))
+            if self.ft.read_calibration:
+                out.append((self.ft.host, self.ft.http_port, "tcp"))  # its /netftapi2.xml
         return out
 
 

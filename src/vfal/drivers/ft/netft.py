@@ -13,21 +13,36 @@ RDT, as ATI publishes it (Net F/T manual, "RDT interface"), all fields big-endia
 The driver zeroes in software (:class:`~vfal.drivers.ft.base.BiasedWrenchBuffer`), not with
 0x0042, so that both F/T sources zero the same way. A record with a non-zero status word is a
 sensor fault (saturation, failed gauge, ...): it is dropped and counted, never delivered.
+
+Sequence numbers: ``rdt_sequence`` counts the records the sensor sent, one per record, so a
+jump in it is records lost on the way (``lost_records``) and a step back is a late or
+duplicated datagram (dropped, ``stale_records``); ``ft_sequence`` counts the sensor's internal
+samples (7000 Hz on a Net F/T), so it advances by the internal rate over the RDT rate per record
+and says nothing about losses.
+
+Calibration: the counts per force and per torque belong to the sensor's active calibration,
+which it serves over HTTP as ``/netftapi2.xml`` (``cfgcpf``, ``cfgcpt``, and the units
+``scfgfu``, ``scfgtu``). ``start()`` reads them from there (``read_calibration``, the default):
+a cell file that names counts must agree with the sensor, and units other than N and N m are
+refused, since a wrong count silently rescales every force and the force abort with it.
 """
 
 from __future__ import annotations
 
+import http.server
 import ipaddress
 import socket
 import struct
 import threading
 import time
+import urllib.request
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from vfal.drivers.ft.base import BiasedWrenchBuffer
 from vfal.drivers.ft.mounting import SensorMounting
@@ -38,6 +53,10 @@ from vfal.spatial import Wrench
 FloatArray = NDArray[np.float64]
 
 RDT_PORT = 49152
+HTTP_PORT = 80
+CALIBRATION_PATH = "/netftapi2.xml"
+SI_FORCE_UNITS = ("N",)
+SI_TORQUE_UNITS = ("Nm", "N-m", "N m")
 RDT_HEADER = 0x1234
 CMD_STOP = 0x0000
 CMD_START_REALTIME = 0x0002
@@ -104,26 +123,84 @@ def parse_rdt_request(data: bytes) -> tuple[int, int]:
     return command, count
 
 
+@dataclass(frozen=True)
+class NetFTCalibration:
+    """What a sensor's ``/netftapi2.xml`` says of its active calibration."""
+
+    counts_per_force: float
+    counts_per_torque: float
+    force_unit: str
+    torque_unit: str
+
+
+def parse_calibration_xml(text: str | bytes) -> NetFTCalibration:
+    """The calibration fields of a ``netftapi2.xml`` document (raises NetFTError)."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise NetFTError(f"netftapi2.xml is not XML: {e}") from None
+    fields = {el.tag.rsplit("}", 1)[-1].lower(): (el.text or "").strip() for el in root.iter()}
+    try:
+        cpf, cpt = float(fields["cfgcpf"]), float(fields["cfgcpt"])
+    except (KeyError, ValueError):
+        raise NetFTError(
+            "netftapi2.xml: no numeric cfgcpf / cfgcpt (counts per force, torque)"
+        ) from None
+    if not (cpf > 0 and cpt > 0):
+        raise NetFTError(f"netftapi2.xml: counts per force {cpf} and torque {cpt} must be > 0")
+    return NetFTCalibration(cpf, cpt, fields.get("scfgfu", ""), fields.get("scfgtu", ""))
+
+
+def fetch_calibration(host: str, port: int = HTTP_PORT, timeout_s: float = 2.0) -> NetFTCalibration:
+    """GET ``http://host:port/netftapi2.xml`` and parse it (raises NetFTError)."""
+    url = f"http://{host}:{port}{CALIBRATION_PATH}"
+    try:
+        with urllib.request.urlopen(url, timeout=timeout_s) as reply:
+            text = reply.read()
+    except (OSError, ValueError) as e:
+        raise NetFTError(f"could not read the calibration at {url}: {e}") from None
+    return parse_calibration_xml(text)
+
+
 class NetFTConfig(BaseModel):
     """Net F/T settings.
 
     Attributes:
         host: Sensor IP address (a literal; no name lookup).
         port: RDT UDP port.
-        counts_per_force: Calibration counts per N.
-        counts_per_torque: Calibration counts per N m.
+        counts_per_force: Calibration counts per N; None: the sensor's (``read_calibration``).
+        counts_per_torque: Calibration counts per N m; None: the sensor's.
+        read_calibration: Read the counts and units from the sensor's ``/netftapi2.xml`` at
+            start; given counts must then agree with the sensor's (to 1 ppm).
+        http_port: The sensor's web server port.
         sample_rate_hz: RDT output rate set on the sensor's web page [Hz].
         reply_timeout_s: Wait for the first record after the start request [s].
+        start_attempts: Start requests sent within ``reply_timeout_s`` (a lost request is
+            sent again) [-].
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     host: str
     port: int = Field(default=RDT_PORT, ge=1, le=65535)
-    counts_per_force: float = Field(default=1_000_000.0, gt=0.0)
-    counts_per_torque: float = Field(default=1_000_000.0, gt=0.0)
+    counts_per_force: float | None = Field(default=None, gt=0.0)
+    counts_per_torque: float | None = Field(default=None, gt=0.0)
+    read_calibration: bool = True
+    http_port: int = Field(default=HTTP_PORT, ge=1, le=65535)
     sample_rate_hz: float = Field(default=1000.0, gt=0.0, le=7000.0)
     reply_timeout_s: float = Field(default=0.5, gt=0.0, le=10.0)
+    start_attempts: int = Field(default=5, ge=1, le=100)
+
+    @model_validator(mode="after")
+    def _counts_known(self) -> NetFTConfig:
+        if not self.read_calibration and (
+            self.counts_per_force is None or self.counts_per_torque is None
+        ):
+            raise ValueError(
+                "read_calibration False needs counts_per_force and counts_per_torque "
+                f"(got {self.counts_per_force}, {self.counts_per_torque})"
+            )
+        return self
 
     @field_validator("host")
     @classmethod
@@ -137,9 +214,10 @@ class NetFTConfig(BaseModel):
 class NetFTSensor:
     """Implements :class:`vfal.interfaces.WrenchSource` for an ATI Net F/T.
 
-    ``start()`` sends the start request and waits for the first record (raising
+    ``start()`` reads the sensor's calibration (``read_calibration``), sends the start request,
+    again up to ``start_attempts`` times, and waits for the first record (raising
     :class:`NetFTError` if none comes); a thread then receives records; ``close()`` sends the
-    stop request. Only ``config.host:config.port`` is ever sent to.
+    stop request. Only ``config.host`` is ever sent to: its RDT port and its web server.
     """
 
     def __init__(
@@ -158,28 +236,62 @@ class NetFTSensor:
         self.records = 0
         self.status_errors = 0
         self.malformed = 0
-        self.ft_sequence_gaps = 0
-        self._last_ft_seq: int | None = None
+        self.lost_records = 0
+        self.stale_records = 0
+        self._last_rdt_seq: int | None = None
+        self.calibration: NetFTCalibration | None = None
+        self._cpf = config.counts_per_force or 0.0
+        self._cpt = config.counts_per_torque or 0.0
 
     @property
     def sample_rate_hz(self) -> float:
         return self.config.sample_rate_hz
 
+    def _check_calibration(self) -> None:
+        cfg = self.config
+        cal = fetch_calibration(cfg.host, cfg.http_port, timeout_s=max(1.0, cfg.reply_timeout_s))
+        if cal.force_unit not in SI_FORCE_UNITS or cal.torque_unit not in SI_TORQUE_UNITS:
+            raise NetFTError(
+                f"the sensor's calibration reports force in {cal.force_unit!r} and torque in "
+                f"{cal.torque_unit!r}: set N and N m on its configuration page"
+            )
+        for name, given, actual in (
+            ("counts_per_force", cfg.counts_per_force, cal.counts_per_force),
+            ("counts_per_torque", cfg.counts_per_torque, cal.counts_per_torque),
+        ):
+            if given is not None and abs(given - actual) > 1e-6 * actual:
+                raise NetFTError(
+                    f"ft.{name}: the cell file says {given:g}, the sensor's active calibration "
+                    f"{actual:g}: remove the field (the sensor's is used) or fix it"
+                )
+        self.calibration = cal
+        self._cpf, self._cpt = cal.counts_per_force, cal.counts_per_torque
+
     def start(self) -> None:
+        cfg = self.config
+        if cfg.read_calibration:
+            self._check_calibration()
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.connect((self.config.host, self.config.port))
+        sock.connect((cfg.host, cfg.port))
         self._sock = sock
-        sock.send(rdt_request(CMD_START_REALTIME, 0))
-        sock.settimeout(self.config.reply_timeout_s)
-        try:
-            first = sock.recv(64)
-        except (TimeoutError, ConnectionRefusedError) as e:
+        # ATI's drivers repeat the start request: a UDP request can be lost like any datagram.
+        sock.settimeout(cfg.reply_timeout_s / cfg.start_attempts)
+        first = None
+        for _ in range(cfg.start_attempts):
+            try:
+                sock.send(rdt_request(CMD_START_REALTIME, 0))
+                first = sock.recv(64)
+                break
+            except (TimeoutError, ConnectionRefusedError):
+                continue
+        if first is None:
             sock.close()
             self._sock = None
             raise NetFTError(
-                f"no RDT record from {self.config.host}:{self.config.port} within "
-                f"{self.config.reply_timeout_s} s: wrong address, or RDT disabled on the sensor"
-            ) from e
+                f"no RDT record from {cfg.host}:{cfg.port} within {cfg.reply_timeout_s} s "
+                f"({cfg.start_attempts} start requests): wrong address, or RDT disabled on the "
+                "sensor"
+            )
         self._on_datagram(first)
         sock.settimeout(0.05)
         self._thread = threading.Thread(target=self._run, name="netft-rx", daemon=True)
@@ -232,14 +344,19 @@ class NetFTSensor:
         except NetFTError:
             self.malformed += 1
             return
+        last = self._last_rdt_seq
+        if last is not None:
+            step = (rec.rdt_sequence - last) & 0xFFFFFFFF  # u32 wraps
+            if step == 0 or step >= 0x80000000:
+                self.stale_records += 1  # a duplicate, or older than one already delivered
+                return
+            self.lost_records += step - 1
+        self._last_rdt_seq = rec.rdt_sequence
         self.records += 1
-        if self._last_ft_seq is not None and rec.ft_sequence != self._last_ft_seq + 1:
-            self.ft_sequence_gaps += 1
-        self._last_ft_seq = rec.ft_sequence
         if rec.status != 0:
             self.status_errors += 1
             return
-        w = rec.wrench(self.config.counts_per_force, self.config.counts_per_torque)
+        w = rec.wrench(self._cpf, self._cpt)
         self._buffer.push(self._clock.now_s(), w)
 
 
@@ -247,13 +364,37 @@ SensorWrenchModel = Callable[[float], FloatArray]
 """Time since streaming started [s] -> (6,) sensor-frame wrench [N, N m]."""
 
 
+def calibration_xml(
+    counts_per_force: float,
+    counts_per_torque: float,
+    force_unit: str = "N",
+    torque_unit: str = "Nm",
+) -> str:
+    """A ``netftapi2.xml`` document with the calibration fields a Net F/T serves."""
+    return (
+        '<?xml version="1.0"?><netft>'
+        f"<cfgcpf>{counts_per_force:g}</cfgcpf><cfgcpt>{counts_per_torque:g}</cfgcpt>"
+        f"<scfgfu>{force_unit}</scfgfu><scfgtu>{torque_unit}</scfgtu>"
+        "<comrdte>1</comrdte></netft>"
+    )
+
+
 class FakeNetFT:
-    """A Net F/T on 127.0.0.1: answers RDT start/stop with records at ``rate_hz``.
+    """A Net F/T on 127.0.0.1: answers RDT start/stop with records at ``rate_hz``, and serves
+    its calibration as ``/netftapi2.xml`` on an HTTP port of its own (``http_port``).
+
+    Faithful to the sensor's sequence numbers: ``rdt_sequence`` advances by one per record
+    sent (a dropped record leaves a gap), ``ft_sequence`` by the internal rate over the RDT
+    rate per record.
 
     Args:
         wrench_model: The load it reports (sensor frame).
         counts_per_force, counts_per_torque: Its calibration.
+        force_unit, torque_unit: Its calibration's units (as ``scfgfu``, ``scfgtu``).
         status_fault_at_s: From then on, records carry a non-zero status word.
+        ignore_starts: Start requests it ignores before it answers one (a lost request).
+        drop_every: Drop every n-th record after sequencing it (lost on the way); 0: none.
+        internal_rate_hz: The sensor's internal sample rate (7000 Hz on a Net F/T).
     """
 
     def __init__(
@@ -264,30 +405,75 @@ class FakeNetFT:
         rate_hz: float = 1000.0,
         counts_per_force: float = 1_000_000.0,
         counts_per_torque: float = 1_000_000.0,
+        force_unit: str = "N",
+        torque_unit: str = "Nm",
         status_fault_at_s: float | None = None,
+        ignore_starts: int = 0,
+        drop_every: int = 0,
+        internal_rate_hz: float = 7000.0,
     ) -> None:
         self._model = wrench_model
         self._rate_hz = rate_hz
         self._cpf, self._cpt = counts_per_force, counts_per_torque
         self._fault_at = status_fault_at_s
+        self._ignore_starts = ignore_starts
+        self._drop_every = drop_every
+        self._ft_per_record = max(1, round(internal_rate_hz / rate_hz))
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", port))
         self._sock.settimeout(0.001)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.requests: list[tuple[int, int]] = []
+        self.dropped = 0
+        body = calibration_xml(counts_per_force, counts_per_torque, force_unit, torque_unit)
+        self.http_requests = 0
+        fake = self
+
+        class _Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self) -> None:
+                fake.http_requests += 1
+                if self.path.split("?", 1)[0] != CALIBRATION_PATH:
+                    self.send_error(404)
+                    return
+                data = body.encode()
+                self.send_response(200)
+                self.send_header("Content-Type", "text/xml")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+            def log_message(self, *args: object) -> None:
+                pass
+
+        self._http = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
+        self._http_thread: threading.Thread | None = None
 
     @property
     def port(self) -> int:
         return int(self._sock.getsockname()[1])
 
+    @property
+    def http_port(self) -> int:
+        return int(self._http.server_address[1])
+
+    def config(self, **kw: object) -> NetFTConfig:
+        """A :class:`NetFTConfig` that reaches this fake (RDT and HTTP ports)."""
+        return NetFTConfig(host="127.0.0.1", port=self.port, http_port=self.http_port, **kw)
+
     def __enter__(self) -> FakeNetFT:
         self._thread = threading.Thread(target=self._serve, name="fake-netft", daemon=True)
         self._thread.start()
+        self._http_thread = threading.Thread(
+            target=self._http.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True
+        )
+        self._http_thread.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
+        self._http.shutdown()
+        self._http.server_close()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
         # Requests already in the socket's buffer (a client's stop sent just before this exit,
@@ -309,13 +495,17 @@ class FakeNetFT:
         peer: tuple[str, int] | None = None
         t0 = 0.0
         k = 0
+        ignored = 0
         while not self._stop.is_set():
             try:
                 data, addr = self._sock.recvfrom(64)
                 command, count = parse_rdt_request(data)
                 self.requests.append((command, count))
                 if command in (CMD_START_REALTIME, CMD_START_BUFFERED):
-                    peer, t0, k = addr, time.monotonic(), 0
+                    if ignored < self._ignore_starts:
+                        ignored += 1
+                    elif peer is None:
+                        peer, t0, k = addr, time.monotonic(), 0
                 elif command == CMD_STOP:
                     peer = None
             except (TimeoutError, NetFTError):
@@ -328,10 +518,13 @@ class FakeNetFT:
                 w = np.asarray(self._model(t), dtype=np.float64)
                 counts = np.concatenate([w[:3] * self._cpf, w[3:] * self._cpt])
                 status = 0x80000000 if self._fault_at is not None and t >= self._fault_at else 0
-                rec = RDTRecord(k, k, status, _six_ints(np.rint(counts)))
+                rec = RDTRecord(k, k * self._ft_per_record, status, _six_ints(np.rint(counts)))
+                k += 1
+                if self._drop_every and k % self._drop_every == 0:
+                    self.dropped += 1
+                    continue
                 try:
                     self._sock.sendto(rec.to_bytes(), peer)
                 except OSError:
                     peer = None
                     break
-                k += 1
