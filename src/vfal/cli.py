@@ -361,18 +361,24 @@ def robot_cmd(
     from vfal.drivers.cell import CellFileError, load_cell
     from vfal.runtime.robot_session import RobotSession, SessionRefused
 
+    def refuse(why: str) -> None:
+        # With --json, a refusal is a JSON object on stdout too (exit status 2 either way).
+        if as_json:
+            typer.echo(json.dumps({"refused": True, "exit_code": 2, "reason": why}))
+        _fail(why)
+
     if not (math.isfinite(seconds) and seconds > 0):
-        _fail(f"--seconds: {seconds} must be > 0")
+        refuse(f"--seconds: {seconds} must be > 0")
     try:
         cell_cfg = load_cell(cell)
     except CellFileError as err:
-        _fail(str(err))
+        refuse(str(err))
         return
     session = RobotSession(cell_cfg, log=lambda m: typer.echo(m, err=True))
     try:
         summary = session.dry_run() if dry_run else session.run(seconds)
     except SessionRefused as err:
-        _fail(f"refused before any motion: {err}")
+        refuse(f"refused before any motion: {err}")
         return
     line = summary.to_json()
     if as_json:

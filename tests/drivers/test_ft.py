@@ -151,7 +151,9 @@ def test_zero_without_samples_raises() -> None:
 
 def test_stream_motion_force_source(chain: Chain) -> None:
     offset = np.array([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
-    cfg = FakeControllerConfig(force_in_status=True, wrench_model=lambda T: WRENCH_SENSOR + offset)
+    cfg = FakeControllerConfig(
+        protocol_version=4, force_in_status=True, wrench_model=lambda T: WRENCH_SENSOR + offset
+    )
     with FakeController(cfg) as fake:
         client = StreamMotionClient(
             # The protocol's deepest buffer (9 commands, 72 ms), as the session tests use: this

@@ -255,9 +255,11 @@ def cell_yaml(
 
 
 def fake_for_cell(**kw: Any) -> FakeController:
+    """A controller with force in its status (version 4), unless ``kw`` says otherwise."""
     tool = load_cell(EXAMPLE).tool.T_flange_tool.to_pose()
+    cfg: dict[str, Any] = {"protocol_version": 4} | kw
     return FakeController(
-        FakeControllerConfig(require_program=True, force_in_status=True, T_flange_tool=tool, **kw)
+        FakeControllerConfig(require_program=True, force_in_status=True, T_flange_tool=tool, **cfg)
     )
 
 
@@ -327,7 +329,7 @@ def test_dry_run_sends_no_motion(tmp_path: Path) -> None:
     assert s is not None and s["dry_run"] and s["stop_reason"] is None
     assert fake.sessions == 0 and fake.commands_received == 0 and not fake.program_running
     lim = s["limits"]
-    assert lim["protocol_version"] == 3 and lim["tcp_speed_mm_s"] == pytest.approx(750.0)
+    assert lim["protocol_version"] == 4 and lim["tcp_speed_mm_s"] == pytest.approx(750.0)
     assert len(lim["joint_velocity_deg_s"]) == 6
     assert s["rmi_status"]["ErrorID"] == 0
 
@@ -366,3 +368,15 @@ def test_a_cell_without_a_target_is_refused(tmp_path: Path) -> None:
         code, _, out = robot("--cell", str(p))
     assert code == 2 and "no `vision` section" in out
     assert fake.sessions == 0
+
+
+def test_force_from_a_version_3_controller_is_refused_with_a_json_summary(tmp_path: Path) -> None:
+    """A v3 controller streams status 202 only: with the cell's force from Stream Motion the
+    session is refused before motion (a 205 there would raise HOST-380), exit 2, and --json
+    still prints one object saying why."""
+    with fake_for_cell(protocol_version=3) as fake, FakeRMIServer(fake) as rmi:
+        p = cell_yaml(tmp_path, fake, rmi)
+        code, s, _out = robot("--cell", str(p), "--seconds", "1", "--json")
+    assert code == 2 and s is not None and s["refused"] is True
+    assert "HOST-380" in s["reason"] and "version 3" in s["reason"]
+    assert fake.sessions == 0 and fake.alarm_codes() == []

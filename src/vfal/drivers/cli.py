@@ -33,7 +33,14 @@ def fake_controller(
     require_program: bool = typer.Option(
         False, help="Ignore start packets until STREAM_MOTN is launched over RMI."
     ),
-    force: bool = typer.Option(False, help="Send status type 204 (zero force)."),
+    force: bool = typer.Option(
+        False,
+        help="A force sensor is fitted: status type 204 (zero force) after a type-205 "
+        "configuration (needs --protocol-version 4, the default with --force).",
+    ),
+    protocol_version: int | None = typer.Option(
+        None, help="The Stream Motion version it speaks (default: 4 with --force, else 3)."
+    ),
     force_lost_at: float | None = typer.Option(
         None, help="Fault: statuses carry no force from this many seconds after start on."
     ),
@@ -55,6 +62,7 @@ def fake_controller(
             port=port,
             require_program=require_program,
             force_in_status=force,
+            protocol_version=protocol_version or (4 if force else 3),
             faults=FaultInjection(force_lost_at_s=force_lost_at),
         )
         fake = FakeController(cfg)

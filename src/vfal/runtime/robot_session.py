@@ -126,14 +126,14 @@ class SessionSummary:
 def _limits_json(client: StreamMotionClient) -> dict[str, Any]:
     assert client.limits is not None and client.capability is not None
     j = client.limits.joints
-    cap = client.capability
     return {
         "joint_velocity_deg_s": np.round(np.rad2deg(j.velocity), 3).tolist(),
         "joint_acceleration_deg_s2": np.round(np.rad2deg(j.acceleration), 3).tolist(),
         "joint_jerk_deg_s3": np.round(np.rad2deg(j.jerk), 3).tolist(),
         "tcp_speed_mm_s": client.limits.tcp_speed_m_s * 1000.0,
         "limit_margin": client.config.limit_margin,
-        "protocol_version": cap.version_no,
+        "protocol_version": client.protocol_version,
+        "available_version": client.capability.available_version,
         "sampling_rate_ms": client.control_period_s * 1000.0,
     }
 

@@ -3,10 +3,13 @@
 Behaviour (the robot side of shared/reference/fanuc_stream_motion.md; docs/hardware.md lists
 it with every fault):
 
-* answers capability get/set (types 7/8), threshold requests (type 3, tables from
-  crx10ia_l.yaml), force sensor configuration (type 205) at any time;
-* after a start packet (type 200) it sends one status per cycle (8 ms) to the sender, with
-  ``sequence_no`` 1, 2, ...; status type 204 (with force) when ``force_in_status``;
+* answers capability get/set (types 7/8: ``available_version`` is ``protocol_version``) and
+  threshold requests (type 3, tables from crx10ia_l.yaml);
+* after a start packet (type 200) at a version it speaks (3 up to ``protocol_version``) it
+  sends one status per cycle (8 ms) to the sender, with ``sequence_no`` 1, 2, ..., at that
+  version: type 202 (no force); from version 4 on, once a force sensor configuration (type 205)
+  has come in the session and ``force_in_status`` (a sensor is fitted), type 204 with force. A
+  205 at version 3 raises HOST-380, as FANUC's driver documents;
 * command ``n`` (answering status ``n``) is executed ``start_move`` cycles after status ``n``
   was sent: the controller buffers ``start_move`` commands before motion starts, and a command
   may be up to ``start_move - 1`` cycles late;
@@ -73,6 +76,9 @@ class FaultInjection:
         estop_at_s: E-stop (SRVO-001): the arm stops dead and the e-stop bit is set.
         force_lost_at_s: From this time on statuses carry no force (type 202 instead of 204):
             the force sensor dropped out while the arm keeps streaming (a stale sensor).
+        stop_loss: The first this many stop packets of a session are lost.
+        blackout_s: (from, to) since start: no status is sent in between (a link blackout;
+            the controller's cycle and its MOTN-603 go on).
     """
 
     seed: int = 0
@@ -87,6 +93,8 @@ class FaultInjection:
     error_at_s: float | None = None
     estop_at_s: float | None = None
     force_lost_at_s: float | None = None
+    stop_loss: int = 0
+    blackout_s: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -126,7 +134,8 @@ class FakeControllerConfig:
         host: Loopback address to bind (only 127.0.0.0/8 is accepted).
         port: UDP port (0 picks a free one; read :attr:`FakeController.port`).
         protocol_version: The version it speaks (3; another value tests the client's check).
-        force_in_status: Send type 204 with force instead of 202.
+        force_in_status: A force sensor is fitted: at version >= 4, after a type-205
+            configuration, statuses are type 204 with force.
         coast_s: How long the arm keeps its last velocity after a missed command [s].
         linger_s: Statuses continue this long after the session ends without a stop [s].
         missed_commands_allowed: Consecutive missed commands before MOTN-603 (0 as the real one).
@@ -192,6 +201,9 @@ class FakeController:
         self.missed_cycles = 0  # due cycles with motion under way but no command, all sessions
         self.last_command_received = False
         self.stop_received = False
+        self.stop_packets_received = 0
+        self.capability_request_ids: list[int] = []
+        self.packet_log: list[int] = []  # the type of every client packet parsed, in order
         self._q = self._settled(np.deg2rad(np.array(self.config.q_init_deg, float)))
         self._v = np.zeros(self._n)
         self._a = np.zeros(self._n)
@@ -285,6 +297,9 @@ class FakeController:
         self._late: list[tuple[int, bytes]] = []
         self._error_injected = False
         self._estop_injected = False
+        self._session_version = self.config.protocol_version
+        self._force_configured = False
+        self._stops_lost = 0
 
     @staticmethod
     def _settled(q_rad: FloatArray) -> FloatArray:
@@ -317,6 +332,7 @@ class FakeController:
                 pkt = pk.decode_client_packet(data)
             except pk.PacketError:
                 continue  # the real controller ignores what it cannot parse
+            self.packet_log.append(pk.packet_type_of(data))
             self._handle(pkt, addr)
 
     def _reply(self, data: bytes, addr: tuple[str, int]) -> None:
@@ -328,6 +344,7 @@ class FakeController:
     def _handle(self, pkt: pk.ClientPacket, addr: tuple[str, int]) -> None:
         ver = self.config.protocol_version
         if isinstance(pkt, pk.CapabilityPacket):
+            self.capability_request_ids.append(pkt.id)
             if pkt.packet_type == pk.PacketType.SET_CAPABILITY and not self._active:
                 self.start_move = max(1, min(9, pkt.start_move))
             reply = pk.CapabilityPacket(
@@ -343,9 +360,14 @@ class FakeController:
         elif isinstance(pkt, pk.ThresholdRequest):
             self._reply(self._threshold(pkt).to_bytes(), addr)
         elif isinstance(pkt, pk.StartPacket):
-            if self._active or not self.program_running or pkt.version_no != ver:
+            if (
+                self._active
+                or not self.program_running
+                or not pk.PROTOCOL_VERSION <= pkt.version_no <= ver
+            ):
                 return
             self._reset_session()
+            self._session_version = pkt.version_no
             self._peer, self._active, self._accepting = addr, True, True
             self._t_start = time.monotonic()
             self._q = self._settled(self._q)
@@ -353,8 +375,11 @@ class FakeController:
             self.sessions += 1
         elif isinstance(pkt, pk.StopPacket):
             if self._active and addr == self._peer:
-                self.stop_received = True
-                self._active = False
+                if self._stops_lost < self.config.faults.stop_loss:
+                    self._stops_lost += 1
+                else:
+                    self.stop_received = True
+                    self._active = False
         elif isinstance(pkt, pk.CommandPacket):
             if not (self._active and addr == self._peer and self._accepting):
                 return
@@ -368,7 +393,13 @@ class FakeController:
             if pkt.is_last_command:
                 self._last_seq_flagged = pkt.sequence_no
                 self.last_command_received = True
-        # ForceSensorConfigPacket: accepted, nothing to model beyond force_in_status.
+        elif isinstance(pkt, pk.ForceSensorConfigPacket):
+            if pkt.version_no < pk.FORCE_PROTOCOL_VERSION or ver < pk.FORCE_PROTOCOL_VERSION:
+                self._alarm("HOST-380", f"force configuration at version {pkt.version_no}")
+            elif self._active and addr == self._peer:
+                self._force_configured = True
+        if isinstance(pkt, pk.StopPacket):
+            self.stop_packets_received += 1
 
     def _threshold(self, req: pk.ThresholdRequest) -> pk.ThresholdResponse:
         i = req.axis_number - 1
@@ -513,7 +544,7 @@ class FakeController:
         force = None
         lost_at = self.config.faults.force_lost_at_s
         force_lost = lost_at is not None and now - self._t_start >= lost_at
-        if self.config.force_in_status and not force_lost:
+        if self.config.force_in_status and self._force_configured and not force_lost:
             model = self.config.wrench_model
             force = model(T) if model is not None else np.zeros(6)
         return pk.StatusPacket(
@@ -527,7 +558,7 @@ class FakeController:
             current=np.zeros(pk.N_AXES),
             force=force,
             fs_type=pk.ForceSensorType.EMBEDDED if force is not None else None,
-            version_no=self.config.protocol_version,
+            version_no=self._session_version,
         )
 
     def _send_status(self, now: float) -> None:
@@ -537,6 +568,9 @@ class FakeController:
             self._out(late)
             self._late.remove((seq_due, late))
         f, r = self.config.faults, self._rng.random
+        b = f.blackout_s
+        if b is not None and b[0] <= now - self._t_start < b[1]:
+            return
         if r() < f.status_loss:
             pass
         elif r() < f.status_late:

@@ -62,6 +62,8 @@ FloatArray = NDArray[np.float64]
 STREAM_MOTION_PORT = 60015
 
 TCP_SOFT_CAP_FRACTION = 0.85
+STOP_RESEND_S = 0.05  # the stop packet is sent again this often while statuses still come [s]
+STOP_LINGER_S = 1.0  # ... for at most this long [s]
 """The tracker aims at this fraction of the (margined) TCP cap; the rest absorbs the lag of
 the jerk-limited velocity loop and the curvature of the joint-to-TCP map."""
 
@@ -82,6 +84,10 @@ class ControllerUnreachableError(StreamMotionError):
 
 class ProtocolVersionError(StreamMotionError):
     """The controller speaks another Stream Motion version than this client."""
+
+
+class ForceUnavailableError(StreamMotionError):
+    """Force in the status was asked for, and the controller's protocol version has none."""
 
 
 class RobotNotReadyError(StreamMotionError):
@@ -159,6 +165,7 @@ class StreamStats:
     gap_commands_sent: int = 0
     tcp_speed_interventions: int = 0
     command_timeouts: int = 0
+    stop_packets: int = 0
     ik_failures: int = 0
     rejected_targets: int = 0
     faults: list[str] = field(default_factory=list)
@@ -222,6 +229,10 @@ class StreamMotionClient:
             + float(np.linalg.norm(chain.T_flange_tool.position_m))
         )
         self._tool_cache: tuple[int, ToolState] | None = None
+        self.protocol_version = pk.PROTOCOL_VERSION
+        """The version negotiated at connect: min(controller's available, MAX_PROTOCOL_VERSION)."""
+        self._commanding = False  # a command has been sent this session
+        self._last_command_sent = False  # ... and one with is_last_command
         self._data_style = (
             pk.JOINT_DATA_STYLE if config.command_mode == "joint" else pk.CARTESIAN_DATA_STYLE
         )
@@ -344,13 +355,23 @@ class StreamMotionClient:
         self._sock = sock
         try:
             cap = self._query(
-                pk.CapabilityPacket(pk.PacketType.GET_CAPABILITY), pk.CapabilityPacket
+                pk.CapabilityPacket(pk.PacketType.GET_CAPABILITY, pk.CAPABILITY_REQUEST_ID),
+                pk.CapabilityPacket,
             )
-            if cap.available_version < pk.PROTOCOL_VERSION or cap.version_no != pk.PROTOCOL_VERSION:
+            if cap.available_version < pk.PROTOCOL_VERSION:
                 raise ProtocolVersionError(
                     f"controller {self._address} speaks Stream Motion version "
                     f"{cap.available_version} (reply version {cap.version_no}); this client "
-                    f"needs version {pk.PROTOCOL_VERSION}"
+                    f"needs version {pk.PROTOCOL_VERSION} or newer"
+                )
+            self.protocol_version = min(cap.available_version, pk.MAX_PROTOCOL_VERSION)
+            if self.config.request_force and self.protocol_version < pk.FORCE_PROTOCOL_VERSION:
+                raise ForceUnavailableError(
+                    f"controller {self._address} speaks Stream Motion version "
+                    f"{cap.available_version}: its status (type 202) carries no force, and a "
+                    f"force configuration (type 205) would raise HOST-380 (force needs version "
+                    f"{pk.FORCE_PROTOCOL_VERSION}); use another force source (ft.source netft) "
+                    "or none"
                 )
             if cap.sampling_rate <= 0:
                 raise StreamMotionError(f"controller reports sampling_rate {cap.sampling_rate} ms")
@@ -358,15 +379,20 @@ class StreamMotionClient:
             self.capability = self._query(
                 pk.CapabilityPacket(
                     pk.PacketType.SET_CAPABILITY,
+                    pk.CAPABILITY_REQUEST_ID,
                     start_move=self.config.start_move,
                     rob_status_use_tcp=1,
+                    version_no=self.protocol_version,
                 ),
                 pk.CapabilityPacket,
             )
             tables: dict[tuple[int, int], pk.ThresholdResponse] = {}
             for axis in range(1, self._n + 1):
                 for ttype in pk.ThresholdType:
-                    r = self._query(pk.ThresholdRequest(axis, ttype), pk.ThresholdResponse)
+                    r = self._query(
+                        pk.ThresholdRequest(axis, ttype, version_no=self.protocol_version),
+                        pk.ThresholdResponse,
+                    )
                     if (r.axis_number, r.threshold_type) != (axis, ttype):
                         raise StreamMotionError(
                             f"threshold reply for axis {r.axis_number} type {r.threshold_type}, "
@@ -374,17 +400,19 @@ class StreamMotionClient:
                         )
                     tables[(axis, int(ttype))] = r
             self.limits = StreamLimits.from_thresholds(tables, self._n)
-            if self.config.request_force:
-                self._send(pk.ForceSensorConfigPacket(0, self.config.force_sensor_type).to_bytes())
         except BaseException:
             self.close()
             raise
 
     def start(self) -> None:
-        """Sends the start packet, checks the first status, starts answering statuses."""
+        """Sends a stop packet (a session a crashed client left open ends: a restart without one
+        raises MOTN-607), then the start packet; checks the first status; sends the force
+        configuration (``request_force``, version >= 4); starts answering statuses."""
         if self._sock is None or self.limits is None:
             raise StreamMotionError("start() before connect()")
-        self._send(pk.StartPacket().to_bytes())
+        ver = self.protocol_version
+        self._send(pk.StopPacket(version_no=ver).to_bytes())
+        self._send(pk.StartPacket(version_no=ver).to_bytes())
         deadline = time.monotonic() + self.config.reply_timeout_s
         status: pk.StatusPacket | None = None
         while status is None:
@@ -401,13 +429,14 @@ class StreamMotionClient:
                 continue
             if isinstance(pkt, pk.StatusPacket):
                 status = pkt
-        if status.version_no != pk.PROTOCOL_VERSION:
+        if status.version_no != ver:
+            self._send(pk.StopPacket(version_no=ver).to_bytes())
             raise ProtocolVersionError(
-                f"status packet version {status.version_no} from {self._address}; this client "
-                f"needs version {pk.PROTOCOL_VERSION}"
+                f"status packet version {status.version_no} from {self._address}; the session "
+                f"was started at version {ver}"
             )
         if status.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
-            self._send(pk.StopPacket().to_bytes())
+            self._send(pk.StopPacket(version_no=ver).to_bytes())
             raise RobotNotReadyError(
                 f"robot_status {status.robot_status:#04x} (error or e-stop) at start; reset the "
                 "controller before streaming"
@@ -417,13 +446,22 @@ class StreamMotionClient:
             self._state = TrackerState.at_rest(q0)
             self._q_target = q0.copy()
             self._target_time_s = time.monotonic()
+        if self.config.request_force:
+            self._send(
+                pk.ForceSensorConfigPacket(
+                    0, self.config.force_sensor_type, version_no=ver
+                ).to_bytes()
+            )
         self._on_status(status)
         self._thread = threading.Thread(target=self._run, name="stream-motion-rx", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
-        """Decelerates to rest, sends ``is_last_command = 1`` then the stop packet. Safe to call
-        in any state; never raises because of the robot's state."""
+        """Decelerates to rest, sends ``is_last_command = 1``, then the stop packet, again every
+        ``STOP_RESEND_S`` until the statuses stop (at most ``STOP_LINGER_S``). Safe to call in
+        any state; never raises because of the robot's state. A session that sent commands
+        always ends with one that has ``is_last_command`` (after a fault too: the held
+        position)."""
         if self._thread is not None and self._thread.is_alive() and self._fault is None:
             self._stop_started_s = time.monotonic()
             self._stopping = True
@@ -431,8 +469,51 @@ class StreamMotionClient:
         self._stop_thread.set()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
-        if self._sock is not None:
-            self._send(pk.StopPacket().to_bytes())
+        if self._sock is None:
+            return
+        if self._commanding and not self._last_command_sent and self._state is not None:
+            self._answer_with_last_command()
+        self._stop_until_silent()
+
+    def _answer_with_last_command(self) -> None:
+        """Answers the next status (within STOP_LINGER_S: a link blackout may be ending) with
+        the held position and ``is_last_command``: the end of a session a fault cut short."""
+        deadline = time.monotonic() + STOP_LINGER_S
+        while (data := self._recv_until(deadline)) is not None:
+            try:
+                pkt = pk.decode_robot_packet(data)
+            except pk.PacketError:
+                continue
+            if isinstance(pkt, pk.StatusPacket) and (
+                self._last_seq is None or pkt.sequence_no > self._last_seq
+            ):
+                self._last_seq = pkt.sequence_no
+                self._send_command(pkt.sequence_no, True)
+                return
+
+    def _stop_until_silent(self) -> None:
+        """The stop packet, repeated until no status has come for two cycles (the controller
+        ended the session), for at most STOP_LINGER_S; counts the packets in ``stop_packets``."""
+        assert self._sock is not None
+        stop = pk.StopPacket(version_no=self.protocol_version).to_bytes()
+        t_end = time.monotonic() + STOP_LINGER_S
+        quiet_s = 2.0 * self._dt_s + 0.004
+        while True:
+            self._send(stop)
+            self.stats.stop_packets += 1
+            t_resend = min(t_end, time.monotonic() + STOP_RESEND_S)
+            last_status = time.monotonic()
+            while time.monotonic() < t_resend:
+                data = self._recv_until(min(t_resend, time.monotonic() + quiet_s))
+                now = time.monotonic()
+                if data is None:
+                    if now - last_status >= quiet_s:
+                        return  # silent: the session is over
+                    continue
+                last_status = now
+            if time.monotonic() >= t_end:
+                self.stats.faults.append("statuses kept coming after the stop packets")
+                return
 
     def close(self) -> None:
         self._stop_thread.set()
@@ -623,4 +704,11 @@ class StreamMotionClient:
             T_wire = self._T_uf_base @ self.chain.fk(q) @ self._T_tool_utool
             pos = np.zeros(pk.N_AXES)
             pos[:6] = pose_to_xyzwpr(T_wire)
-        self._send(pk.CommandPacket(seq, pos, self._data_style, is_last_command=last).to_bytes())
+        self._send(
+            pk.CommandPacket(
+                seq, pos, self._data_style, is_last_command=last, version_no=self.protocol_version
+            ).to_bytes()
+        )
+        self._commanding = True
+        if last:
+            self._last_command_sent = True

@@ -21,7 +21,16 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 PROTOCOL_VERSION = 3
-"""The protocol version this client speaks (start/stop version 3, status 202/204)."""
+"""The oldest protocol version the client speaks, and the packets' default: version 3 streams
+status type 202 (no force)."""
+FORCE_PROTOCOL_VERSION = 4
+"""From this version the controller takes a type-205 force configuration and then streams
+status type 204 with force; at version 3 a 205 raises HOST-380 (FANUC's driver sends it only
+when ``available_version >= 4``)."""
+MAX_PROTOCOL_VERSION = 4
+"""The newest version whose packets the client knows; a newer controller is spoken to in it."""
+CAPABILITY_REQUEST_ID = 1
+"""The id of the client's capability requests (FANUC's and airo-fanuc's drivers send 1)."""
 
 N_AXES = 9
 """Axis slots in every position array (6 arm joints + 3 extended axes)."""
