@@ -10,7 +10,7 @@ import pytest
 
 from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig, FaultInjection
 from vfal.drivers.fanuc.stream_motion import packets as pk
-from vfal.drivers.fanuc.stream_motion.client import ForceUnavailableError
+from vfal.drivers.fanuc.stream_motion.client import ForceUnavailableError, RobotNotReadyError
 from vfal.kinematics import Chain
 
 from .test_stream_session import make_client, stream_circle, wait_until
@@ -116,3 +116,49 @@ def test_a_link_blackout_ends_in_is_last_and_a_stop(chain: Chain) -> None:
         client.stop()
         client.close()
         assert fake.last_command_received and fake.stop_received
+
+
+def test_streaming_waits_for_the_ready_bit(chain: Chain) -> None:
+    cfg = FakeControllerConfig(faults=FaultInjection(ready_after_s=0.3))
+    with FakeController(cfg) as fake:
+        client = make_client(fake, chain)
+        client.connect()
+        client.start()  # returns once a status says ready for command
+        assert fake.commands_while_not_ready == 0
+        stream_circle(client, 0.2)
+        client.stop()
+        client.close()
+        assert fake.alarm_codes() == [] and fake.last_command_received
+
+
+def test_a_controller_never_ready_is_refused_before_any_command(chain: Chain) -> None:
+    cfg = FakeControllerConfig(faults=FaultInjection(ready_after_s=10.0))
+    with FakeController(cfg) as fake:
+        client = make_client(fake, chain, ready_timeout_s=0.3)
+        client.connect()
+        with pytest.raises(RobotNotReadyError, match="bit 0"):
+            client.start()
+        client.close()
+        assert fake.commands_received == 0 and fake.commands_while_not_ready == 0
+        assert wait_until(lambda: fake.stop_received)
+
+
+def test_a_ready_drop_without_an_error_stops_the_stream(chain: Chain) -> None:
+    """500 ms without the ready bit and without an error: the client faults on the first such
+    status, so at most a status's worth of commands reaches a controller that is not moving
+    (they had 63 before), and the session still ends with is_last and a stop."""
+    cfg = FakeControllerConfig(faults=FaultInjection(ready_drop_s=(0.3, 0.8)))
+    with FakeController(cfg) as fake:
+        client = make_client(fake, chain)
+        client.connect()
+        client.start()
+        stream_circle(client, 0.5)
+        assert client.fault is not None and "bit 0" in client.fault
+        client.stop()
+        client.close()
+        # What reaches the controller while it is not ready: the command in flight when the
+        # bit dropped and the closing is_last one (measured: 2 in three runs); 3 leaves one
+        # status's answer of slack for a slow scheduler. (The dropped stream had 63.)
+        assert fake.commands_while_not_ready <= 3
+        assert client._last_command_sent  # is_last went out (the controller ignores it then)
+        assert fake.stop_received

@@ -76,6 +76,10 @@ class FaultInjection:
         estop_at_s: E-stop (SRVO-001): the arm stops dead and the e-stop bit is set.
         force_lost_at_s: From this time on statuses carry no force (type 202 instead of 204):
             the force sensor dropped out while the arm keeps streaming (a stale sensor).
+        ready_after_s: The ready-for-command bit (status bit 0) is set only from this long after
+            the start packet; before, commands are ignored and the arm holds.
+        ready_drop_s: (from, to) since start: the bit is cleared in between, without an error:
+            commands are ignored (counted in ``commands_while_not_ready``), the arm holds.
         stop_loss: The first this many stop packets of a session are lost.
         blackout_s: (from, to) since start: no status is sent in between (a link blackout;
             the controller's cycle and its MOTN-603 go on).
@@ -93,6 +97,8 @@ class FaultInjection:
     error_at_s: float | None = None
     estop_at_s: float | None = None
     force_lost_at_s: float | None = None
+    ready_after_s: float = 0.0
+    ready_drop_s: tuple[float, float] | None = None
     stop_loss: int = 0
     blackout_s: tuple[float, float] | None = None
 
@@ -202,6 +208,7 @@ class FakeController:
         self.last_command_received = False
         self.stop_received = False
         self.stop_packets_received = 0
+        self.commands_while_not_ready = 0
         self.capability_request_ids: list[int] = []
         self.packet_log: list[int] = []  # the type of every client packet parsed, in order
         self._q = self._settled(np.deg2rad(np.array(self.config.q_init_deg, float)))
@@ -383,6 +390,9 @@ class FakeController:
         elif isinstance(pkt, pk.CommandPacket):
             if not (self._active and addr == self._peer and self._accepting):
                 return
+            if not self._ready(time.monotonic()):
+                self.commands_while_not_ready += 1
+                return
             if self._rng.random() < self.config.faults.command_loss:
                 return
             self.commands_received += 1
@@ -459,6 +469,15 @@ class FakeController:
         self._execute(now)
         self._send_status(now)
 
+    def _ready(self, now: float) -> bool:
+        """The controller takes commands (status bit 0) at ``now`` (fault injection aside)."""
+        f = self.config.faults
+        t = now - self._t_start
+        if t < f.ready_after_s:
+            return False
+        d = f.ready_drop_s
+        return d is None or not d[0] <= t < d[1]
+
     def _start_coast(self, now: float, duration_s: float) -> None:
         self._coast_until = now + duration_s
         self._a = np.zeros(self._n)
@@ -470,7 +489,7 @@ class FakeController:
             else:
                 self._v, self._coast_until = np.zeros(self._n), None
             return
-        if not self._accepting:
+        if not self._accepting or not self._ready(now):
             return
         due = self._seq - self.start_move
         if due < 1:
@@ -537,7 +556,7 @@ class FakeController:
         joints = np.zeros(pk.N_AXES)
         joints[: self._n] = joints_deg(self._q)
         bits = pk.StatusBits.SYSTEM_READY
-        if self._accepting:
+        if self._accepting and self._ready(now):
             bits |= pk.StatusBits.WAITING_FOR_COMMAND
         if self._motion_started and np.any(self._v != 0):
             bits |= pk.StatusBits.IN_MOTION

@@ -118,6 +118,8 @@ class StreamMotionConfig(BaseModel):
         status_timeout_s: No status for this long while streaming -> fault [s].
         command_timeout_s: No :meth:`~StreamMotionClient.command` for this long -> brake [s].
         stop_timeout_s: Longest deceleration before is_last_command is sent anyway [s].
+        ready_timeout_s: Wait after the start packet for a status with the ready-for-command
+            bit (bit 0) before streaming, as FANUC's driver does [s].
         limit_margin: Fraction of the controller's limits the client uses (0, 1].
         request_force: Ask for status type 204 (force) with a type-205 packet.
         force_sensor_type: 1 embedded, 2 external (with ``request_force``).
@@ -138,6 +140,7 @@ class StreamMotionConfig(BaseModel):
     status_timeout_s: float = Field(default=0.1, gt=0.0, le=1.0)
     command_timeout_s: float = Field(default=0.05, gt=0.0, le=1.0)
     stop_timeout_s: float = Field(default=3.0, gt=0.0, le=30.0)
+    ready_timeout_s: float = Field(default=2.0, gt=0.0, le=30.0)
     limit_margin: float = Field(default=0.95, gt=0.0, le=1.0)
     request_force: bool = False
     force_sensor_type: Literal[1, 2] = 1
@@ -441,6 +444,7 @@ class StreamMotionClient:
                 f"robot_status {status.robot_status:#04x} (error or e-stop) at start; reset the "
                 "controller before streaming"
             )
+        status = self._wait_until_ready(status)
         q0 = joints_rad(status.joint_angle_deg[: self._n])
         with self._lock:
             self._state = TrackerState.at_rest(q0)
@@ -455,6 +459,34 @@ class StreamMotionClient:
         self._on_status(status)
         self._thread = threading.Thread(target=self._run, name="stream-motion-rx", daemon=True)
         self._thread.start()
+
+    def _wait_until_ready(self, status: pk.StatusPacket) -> pk.StatusPacket:
+        """The first status with the ready-for-command bit, within ``ready_timeout_s``;
+        otherwise the stop packet and :class:`RobotNotReadyError`. No command goes out before
+        it (FANUC's driver waits for the bit up to 2 s)."""
+        deadline = time.monotonic() + self.config.ready_timeout_s
+        while not status.status & pk.StatusBits.WAITING_FOR_COMMAND:
+            data = self._recv_until(deadline)
+            if data is None:
+                self._send(pk.StopPacket(version_no=self.protocol_version).to_bytes())
+                raise RobotNotReadyError(
+                    f"{self._address} did not report ready for command (status bit 0) within "
+                    f"{self.config.ready_timeout_s} s of the start packet (status "
+                    f"{status.status:#04x})"
+                )
+            try:
+                pkt = pk.decode_robot_packet(data)
+            except pk.PacketError:
+                self.stats.malformed += 1
+                continue
+            if isinstance(pkt, pk.StatusPacket):
+                if pkt.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
+                    self._send(pk.StopPacket(version_no=self.protocol_version).to_bytes())
+                    raise RobotNotReadyError(
+                        f"robot_status {pkt.robot_status:#04x} (error or e-stop) before ready"
+                    )
+                status = pkt
+        return status
 
     def stop(self) -> None:
         """Decelerates to rest, sends ``is_last_command = 1``, then the stop packet, again every
@@ -632,6 +664,14 @@ class StreamMotionClient:
             # to run the final command before the stop packet is sent.
             if s.sequence_no >= self._last_sent_seq + self.config.start_move:
                 self._finished.set()
+            return
+        if not s.status & pk.StatusBits.WAITING_FOR_COMMAND:
+            # No longer ready, and no error bit: the controller stopped taking commands. Going on
+            # would stream targets the arm does not follow, and it would jump on resuming.
+            self._set_fault(
+                f"status {s.status:#04x}: ready for command (bit 0) dropped without an error: "
+                "the controller stopped taking commands"
+            )
             return
         if gap > 0:
             self.stats.sequence_gaps += 1
