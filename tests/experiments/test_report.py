@@ -90,7 +90,7 @@ def test_report_shows_tables_beside_the_paper_and_every_claim(tmp_path: Path) ->
     assert "| vfal | 3d | 20/20 | 10/12 | 20/20 | 8/10 |" in text
     for i in range(1, 12):
         assert f"### C{i}: " in text
-    assert "Wilson 95% intervals are disjoint" in text
+    assert "exact McNemar test" in text and "paired bootstrap" in text
 
 
 def test_plots_are_drawn(tmp_path: Path) -> None:

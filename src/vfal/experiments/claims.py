@@ -1,17 +1,25 @@
 """The paper's claims C1-C11 (paper_results.yaml), each decided from the sweep's results by
 an explicit rule.
 
-Comparisons (each gives holds / does not hold / inconclusive / n/a):
+Comparisons (each gives holds / does not hold / inconclusive / n/a). Two cells on the same
+scenario are paired: seed k is the same world for every method (base motion, nut, noise), so
+their trials are compared seed by seed, on the seeds both ran:
 
-- **A beats B** (a rate: success, or overall for C11): the Wilson 95% intervals are disjoint
-  with A above -> holds; disjoint with A below -> does not hold; overlapping -> inconclusive;
-  a cell with no trials -> inconclusive.
-- **A lower than B** (an MSE over successful trials): the normal 95% intervals of the means are
-  disjoint with A below -> holds; disjoint with A above -> does not hold; overlapping, or either
-  with fewer than two successful trials -> inconclusive; B without any successful trial (the
-  paper's N/A) -> n/a (left out, as the paper leaves such rows out of the comparison).
-- **A performs like B** (C9): overlapping Wilson intervals -> holds (no difference detectable
-  at this n); disjoint -> does not hold.
+- **A beats B** (a rate: success, or overall for C11). Paired: the exact McNemar test of the
+  per-seed successes (inserted) at 5% -> holds if significant with more seeds where only A
+  succeeded, does not hold if significant the other way, inconclusive otherwise. Across two
+  scenarios (C6: a method on 1d against 3d, different worlds): the Wilson 95% intervals are
+  disjoint with A above -> holds; disjoint with A below -> does not hold; overlapping ->
+  inconclusive. A cell with no trials -> inconclusive.
+- **A lower than B** (an MSE over successful trials): the paired bootstrap (BCa, 9999
+  resamples, seed 0) of the mean difference A - B over the seeds where both succeeded: its 95%
+  interval below 0 -> holds; above 0 -> does not hold; containing 0, or fewer than two such
+  seeds -> inconclusive; B without any successful trial (the paper's N/A) -> n/a (left out, as
+  the paper leaves such rows out of the comparison).
+- **A performs like B** (C9): an equivalence test of the paired success rates: the 90%
+  bootstrap interval of the per-seed difference (two one-sided tests at 5%) within +-10
+  points -> holds; the McNemar test significant at 5% -> does not hold; inconclusive
+  otherwise.
 
 Claims combine comparisons: **all of** -> does not hold if any does not hold, holds if every
 one that applies holds, inconclusive otherwise; **most of** (C6) -> holds if more than half
@@ -27,7 +35,16 @@ from typing import Any
 
 from vfal.experiments.paper import claims as paper_claims
 from vfal.experiments.results import iter_cell_rows
-from vfal.experiments.stats import CellStats, Interval, Rate, Spread, cell_stats
+from vfal.experiments.stats import (
+    EQUIVALENCE_MARGIN,
+    CellStats,
+    Interval,
+    Rate,
+    Spread,
+    cell_stats,
+    mcnemar_exact,
+    paired_bootstrap,
+)
 
 DECISION_RULES = __doc__.split("\n\n", 1)[1].strip() if __doc__ else ""
 
@@ -81,6 +98,16 @@ class Evidence:
             self._cache[ref] = cell_stats(rows) if rows else None
         return self._cache[ref]
 
+    def by_seed(self, ref: Ref) -> dict[int, dict[str, Any]]:
+        """The cell's trials that ran (not crashed), by seed."""
+        rows = iter_cell_rows(self.rows, ref.method, ref.scenario, ref.lambda_)
+        return {int(r["seed"]): r for r in rows if not r.get("crashed")}
+
+    def pairs(self, a: Ref, b: Ref) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+        """The two cells' trials on the seeds both ran, seed by seed."""
+        ra, rb = self.by_seed(a), self.by_seed(b)
+        return [(ra[k], rb[k]) for k in sorted(set(ra) & set(rb))]
+
 
 def _fmt_ci(ci: Interval | None, pct: bool) -> str:
     if ci is None:
@@ -100,6 +127,10 @@ def _fmt_spread(s: Spread) -> str:
     return f"{s.mean:.3g} {_fmt_ci(s.ci, False)} (n={s.n})"
 
 
+def _fmt_p(p: float | None) -> str:
+    return "n/a" if p is None else (f"{p:.2g}" if p >= 1e-3 else f"{p:.1e}")
+
+
 def beats(ev: Evidence, a: Ref, b: Ref, which: str = "success") -> Comparison:
     sa, sb = ev.stats(a), ev.stats(b)
     what = "overall success" if which == "overall" else "success"
@@ -110,6 +141,20 @@ def beats(ev: Evidence, a: Ref, b: Ref, which: str = "success") -> Comparison:
     rb: Rate = getattr(sb, which)
     text = f"{what} {a.label} {_fmt_rate(ra)} vs {b.label} {_fmt_rate(rb)}"
     if ra.ci is None or rb.ci is None:
+        return Comparison(text, Verdict.INCONCLUSIVE)
+    if a.scenario == b.scenario:
+        pairs = ev.pairs(a, b)
+        if not pairs:
+            return Comparison(text + "; no common seed", Verdict.INCONCLUSIVE)
+        m = mcnemar_exact(
+            [bool(x["success"]) for x, _ in pairs], [bool(y["success"]) for _, y in pairs]
+        )
+        text += (
+            f"; paired over {m.n} seeds: only {a.method} {m.a_only}, only {b.method} "
+            f"{m.b_only}, McNemar p = {_fmt_p(m.p_value)}"
+        )
+        if m.p_value < 0.05:
+            return Comparison(text, Verdict.HOLDS if m.a_only > m.b_only else Verdict.FAILS)
         return Comparison(text, Verdict.INCONCLUSIVE)
     if ra.ci.disjoint_above(rb.ci):
         return Comparison(text, Verdict.HOLDS)
@@ -128,22 +173,50 @@ def lower(ev: Evidence, a: Ref, b: Ref, which: str = "wrench") -> Comparison:
     text = f"{which} MSE {a.label} {_fmt_spread(xa)} vs {b.label} {_fmt_spread(xb)}"
     if xb.n == 0:
         return Comparison(text, Verdict.NA)
-    if xa.ci is None or xb.ci is None:
-        return Comparison(text, Verdict.INCONCLUSIVE)
-    if xa.ci.high < xb.ci.low:
+    key = f"{which}_mse"
+    both = [
+        (float(x[key]), float(y[key]))
+        for x, y in ev.pairs(a, b)
+        if x["success"] and y["success"] and x[key] is not None and y[key] is not None
+    ]
+    d = paired_bootstrap([x for x, _ in both], [y for _, y in both])
+    if d.ci is None or d.mean is None:
+        return Comparison(text + f"; {d.n} seeds where both succeeded", Verdict.INCONCLUSIVE)
+    text += (
+        f"; paired over the {d.n} seeds where both succeeded: mean difference {d.mean:.3g} "
+        f"[{d.ci.low:.3g}, {d.ci.high:.3g}], bootstrap p = {_fmt_p(d.p_value)}"
+    )
+    if d.ci.high < 0:
         return Comparison(text, Verdict.HOLDS)
-    if xb.ci.high < xa.ci.low:
+    if d.ci.low > 0:
         return Comparison(text, Verdict.FAILS)
     return Comparison(text, Verdict.INCONCLUSIVE)
 
 
 def like(ev: Evidence, a: Ref, b: Ref) -> Comparison:
-    c = beats(ev, a, b)
     sa, sb = ev.stats(a), ev.stats(b)
     if sa is None or sb is None or sa.success.ci is None or sb.success.ci is None:
-        return Comparison(c.text, Verdict.INCONCLUSIVE)
-    disjoint = c.verdict in (Verdict.HOLDS, Verdict.FAILS)
-    return Comparison(c.text, Verdict.FAILS if disjoint else Verdict.HOLDS)
+        return Comparison(beats(ev, a, b).text, Verdict.INCONCLUSIVE)
+    pairs = ev.pairs(a, b)
+    sa_, sb_ = [float(x["success"]) for x, _ in pairs], [float(y["success"]) for _, y in pairs]
+    m = mcnemar_exact([x > 0 for x in sa_], [y > 0 for y in sb_])
+    d = paired_bootstrap(sa_, sb_, confidence=0.90)
+    text = (
+        f"success {a.label} {_fmt_rate(sa.success)} vs {b.label} {_fmt_rate(sb.success)}; "
+        f"paired over {m.n} seeds: only {a.method} {m.a_only}, only {b.method} {m.b_only}, "
+        f"McNemar p = {_fmt_p(m.p_value)}"
+    )
+    if d.ci is not None and d.mean is not None:
+        text += (
+            f"; difference {100 * d.mean:.0f} points, 90% interval "
+            f"[{100 * d.ci.low:.0f}, {100 * d.ci.high:.0f}] against the +-"
+            f"{100 * EQUIVALENCE_MARGIN:.0f}-point margin"
+        )
+        if -EQUIVALENCE_MARGIN < d.ci.low and d.ci.high < EQUIVALENCE_MARGIN:
+            return Comparison(text, Verdict.HOLDS)
+    if m.p_value < 0.05:
+        return Comparison(text, Verdict.FAILS)
+    return Comparison(text, Verdict.INCONCLUSIVE)
 
 
 def all_of(comps: Sequence[Comparison]) -> Verdict:
@@ -239,8 +312,8 @@ def _c9(ev: Evidence) -> tuple[str, Any, list[Comparison]]:
     hf = _r("high_frequency_controller", "3d")
     comps = [like(ev, hf, _r("sync_vfal", "3d")), beats(ev, _r("vfal", "3d"), hf)]
     rule = (
-        "all of: on 3d high_frequency_controller performs like sync_vfal (success "
-        "intervals overlap) and vfal beats it"
+        "all of: on 3d high_frequency_controller performs like sync_vfal (equivalent "
+        "success within 10 points) and vfal beats it"
     )
     return rule, all_of, comps
 

@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 Z_95 = 1.959963984540054
@@ -133,3 +133,100 @@ def cell_stats(rows: Iterable[Mapping[str, Any]]) -> CellStats:
         torque=spread(r["torque_mse"] for r in ok if r["torque_mse"] is not None),
         failures=dict(sorted(failures.items())),
     )
+
+
+# -- paired statistics: every method of a table meets the same worlds (seed k of a scenario) --
+
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
+"""Resamples and generator seed of the paired bootstraps (fixed: a report is reproducible)."""
+EQUIVALENCE_MARGIN = 0.10
+"""Margin of the equivalence test of two success rates (C9, "performs like"): the two methods
+are judged alike when the 90% interval of the paired difference lies within +-10 points (a
+two one-sided tests procedure at 5% each; 10 points is a tenth of the scale, the difference
+the paper's own 10-trial rates could hardly resolve)."""
+
+
+class McNemar(NamedTuple):
+    """Exact McNemar test of two paired success indicators.
+
+    Attributes:
+        n: Pairs (seeds in both cells).
+        a_only: Pairs where only A succeeded.
+        b_only: Pairs where only B succeeded.
+        p_value: Two-sided exact p: 2 P(X <= min(a_only, b_only)), X ~ Bin(a_only + b_only,
+            1/2), capped at 1 (1 when there is no discordant pair).
+    """
+
+    n: int
+    a_only: int
+    b_only: int
+    p_value: float
+
+
+def mcnemar_exact(a: Sequence[bool], b: Sequence[bool]) -> McNemar:
+    """The exact (binomial) McNemar test of paired outcomes ``a[i]``, ``b[i]``."""
+    from scipy.stats import binomtest
+
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes need equal lengths, got {len(a)} and {len(b)}")
+    a_only = sum(1 for x, y in zip(a, b, strict=True) if x and not y)
+    b_only = sum(1 for x, y in zip(a, b, strict=True) if y and not x)
+    d = a_only + b_only
+    p = 1.0 if d == 0 else float(binomtest(a_only, d, 0.5).pvalue)
+    return McNemar(len(a), a_only, b_only, min(1.0, p))
+
+
+class PairedDiff(NamedTuple):
+    """Mean of the paired differences a - b with its bootstrap interval.
+
+    Attributes:
+        n: Pairs.
+        mean: Mean difference (None without a pair).
+        ci: Bootstrap interval of the mean (BCa; None below two pairs).
+        p_value: Two-sided bootstrap p of "mean difference 0": twice the smaller fraction of
+            resampled means on either side of 0, with the (k + 1) / (B + 1) correction.
+    """
+
+    n: int
+    mean: float | None
+    ci: Interval | None
+    p_value: float | None
+
+
+def paired_bootstrap(
+    a: Sequence[float],
+    b: Sequence[float],
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> PairedDiff:
+    """The paired bootstrap of mean(a - b) (pairs resampled together, scipy's BCa)."""
+    import numpy as np
+    from scipy.stats import bootstrap
+
+    if len(a) != len(b):
+        raise ValueError(f"paired values need equal lengths, got {len(a)} and {len(b)}")
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    n = int(d.size)
+    if n == 0:
+        return PairedDiff(0, None, None, None)
+    mean = float(d.mean())
+    if n < 2:
+        return PairedDiff(n, mean, None, None)
+    if np.all(d == d[0]):  # no spread: every resample has the same mean
+        return PairedDiff(n, mean, Interval(mean, mean), 1.0 if mean == 0 else 0.0)
+    res = bootstrap(
+        (d,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=n_resamples,
+        method="BCa",
+        random_state=np.random.default_rng(seed),
+    )
+    boot = res.bootstrap_distribution
+    below = (int(np.count_nonzero(boot <= 0.0)) + 1) / (n_resamples + 1)
+    above = (int(np.count_nonzero(boot >= 0.0)) + 1) / (n_resamples + 1)
+    ci = Interval(float(res.confidence_interval.low), float(res.confidence_interval.high))
+    return PairedDiff(n, mean, ci, min(1.0, 2.0 * min(below, above)))
