@@ -253,15 +253,33 @@ def bench_cmd(
             "are then not paired."
         ),
     ] = False,
+    param: Annotated[
+        str | None,
+        typer.Option(help="`vfal bench sweep`: the scenario field to sweep (dotted path)."),
+    ] = None,
+    values: Annotated[
+        str | None,
+        typer.Option(help="`vfal bench sweep`: its values, comma-separated (e.g. 0,0.5,1)."),
+    ] = None,
 ) -> None:
     """Run tables of the paper as a resumable sweep: DIR/results.jsonl, DIR/report.md,
     DIR/plots/. A restarted sweep skips the trials already in DIR/results.jsonl.
 
     Example: vfal bench main --trials 20 --workers 2 --out runs/main
+
+    `vfal bench sweep --scenario S --param FIELD --values A,B,C --method M [--method M2]`
+    runs the methods on S with FIELD set to each value instead (DIR/report.md: a table, a plot
+    and the claims over the value; docs/experiments.md).
     """
     from vfal.experiments import BenchError, resolve_tables, run_sweep
     from vfal.experiments.report import write_report
 
+    if tables == ["sweep"]:
+        _bench_sweep(scenario, param, values, method or [], trials, workers, out, backend,
+                     estimator, record_seeds, plots, progress, allow_mixed)  # fmt: skip
+        return
+    if param is not None or values is not None:
+        _fail("error: --param and --values belong to `vfal bench sweep`")
     try:
         defs = resolve_tables(tables or [], scenario, method or [])
         summary = run_sweep(
@@ -279,6 +297,49 @@ def bench_cmd(
         _fail(f"error: {err}")
         return
     report = write_report(out, defs, plots=plots)
+    typer.echo(json.dumps({**summary.as_dict(), "report": str(report)}))
+
+
+def _bench_sweep(
+    scenario: str | None,
+    param: str | None,
+    values: str | None,
+    methods: list[str],
+    trials: int,
+    workers: int,
+    out: Path,
+    backend: str,
+    estimator: str | None,
+    record_seeds: int,
+    plots: bool,
+    progress: bool,
+    allow_mixed: bool,
+) -> None:
+    from vfal.experiments import BenchError, run_sweep
+    from vfal.experiments.sweep import SweepError, parse_values, sweep_tables, write_sweep_report
+
+    if scenario is None or param is None or values is None:
+        _fail("error: `vfal bench sweep` needs --scenario, --param and --values")
+        return
+    try:
+        vals = parse_values(values)
+        defs, fields = sweep_tables(scenario, param, vals, methods, out)
+        summary = run_sweep(
+            defs,
+            trials,
+            out,
+            workers=workers,
+            backend=backend,
+            estimator=estimator,
+            record_seeds=record_seeds,
+            progress=progress,
+            allow_mixed=allow_mixed,
+            line_fields=fields,
+        )
+    except (BenchError, SweepError) as err:
+        _fail(f"error: {err}")
+        return
+    report = write_sweep_report(out, plots=plots)
     typer.echo(json.dumps({**summary.as_dict(), "report": str(report)}))
 
 

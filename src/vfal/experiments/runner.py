@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
@@ -350,6 +350,7 @@ def run_sweep(
     progress: bool = False,
     trial_fn: TrialFn = run_spec,
     allow_mixed: bool = False,
+    line_fields: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> SweepSummary:
     """Runs the trials of ``tables`` not yet in ``out_dir/results.jsonl``.
 
@@ -367,6 +368,7 @@ def run_sweep(
         allow_mixed: Resume into a folder whose lines were written in another environment
             (vfal.experiments.environment); by default that is refused, since trials from two
             environments are not paired.
+        line_fields: Extra fields of the results lines, by scenario name (a sweep's value).
 
     Raises:
         BenchError: bad input, before any trial runs.
@@ -439,8 +441,9 @@ def run_sweep(
                 else:
                     crashed += bool(line.get("crashed"))
                     env = envs[spec.scenario]
+                    extra = dict(line_fields.get(spec.scenario, {})) if line_fields else {}
                     for t in tables_of[spec.trial_key]:
-                        writer.append({"table": t, **line, "environment": env})
+                        writer.append({"table": t, **line, **extra, "environment": env})
                 advance(spec, line)
     return SweepSummary(
         out_dir, len(planned), skipped, reused, len(specs), crashed, len(rerecord), differing
