@@ -22,7 +22,7 @@ Depth noise models a RealSense D435-class active stereo camera (the fields of
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import cv2
 import mujoco
@@ -30,11 +30,27 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfal.interfaces import CameraIntrinsics, RGBDFrame
-from vfal.scenario.schema import CameraConfig
+from vfal.scenario.schema import CameraConfig, Scenario
 from vfal.spatial import Pose
 
-if TYPE_CHECKING:
-    from vfal.sim.cell import SimCell
+
+class CameraHost(Protocol):
+    """What the camera needs of the cell it renders (:class:`vfal.sim.cell.SimCell` is one):
+    the model and data, the scenario's camera section, the trial seed, the clock and the
+    camera's true pose."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    seed: int
+
+    @property
+    def scenario(self) -> Scenario: ...
+
+    @property
+    def time_s(self) -> float: ...
+
+    def camera_pose(self) -> Pose: ...
+
 
 # MuJoCo's camera looks along its -z with y up; OpenCV's optical frame looks along +z, y down.
 R_MJCAM_OPTICAL = np.diag([1.0, -1.0, -1.0])
@@ -109,7 +125,7 @@ def add_depth_noise(
 class SimCamera:
     """An :class:`~vfal.interfaces.RGBDCamera` rendering the cell's ``rgbd`` camera."""
 
-    def __init__(self, cell: SimCell, width_px: int | None = None, height_px: int | None = None):
+    def __init__(self, cell: CameraHost, width_px: int | None = None, height_px: int | None = None):
         cfg = cell.scenario.camera
         self._cell = cell
         self._w = int(width_px or cfg.width_px)
