@@ -170,7 +170,10 @@ def test_extreme_targets_never_exceed_a_limit_on_the_wire(
         assert fake.alarms == [], fake.alarms
         ratios = wire_ratios(fake.executed_deg, fake.cycle_s)
         assert max(ratios.values()) < 0.96, ratios  # margin 0.95 + 1 % as above
-        assert ratios["tcp"] > 0.5  # the TCP cap was actually approached
+        # The TCP rule bound: the joint velocity limits were scaled for the cap (the scaling
+        # bounds the TCP by sum |J_i| |qdot_i|, conservative: 0.43 of the cap measured here).
+        assert client.stats.tcp_scaled_cycles > 0
+        assert ratios["tcp"] > 0.3
 
 
 def test_command_timeout_brakes_to_rest_without_alarm(

@@ -380,3 +380,23 @@ def test_force_from_a_version_3_controller_is_refused_with_a_json_summary(tmp_pa
     assert code == 2 and s is not None and s["refused"] is True
     assert "HOST-380" in s["reason"] and "version 3" in s["reason"]
     assert fake.sessions == 0 and fake.alarm_codes() == []
+
+
+def test_the_wire_stays_under_the_cells_tcp_speed(tmp_path: Path) -> None:
+    """The cell's safety.tcp_speed_m_s (0.25 m/s) holds on the wire, not only on the shaped
+    targets: before the client scaled its joint velocity limits for the cap, its tracker
+    streamed 309 mm/s in this session."""
+    from vfal.kinematics import Chain, load_crx10ia_l
+
+    cell_cfg = load_cell(EXAMPLE)
+    chain = Chain(load_crx10ia_l(), cell_cfg.tool.T_flange_tool.to_pose())
+    with fake_for_cell() as fake, FakeRMIServer(fake) as rmi:
+        cell = cell_yaml(tmp_path, fake, rmi)
+        code, _, out = robot("--cell", str(cell), "--seconds", "2.5", "--json")
+        assert code == 0, out
+        q = np.deg2rad(np.asarray(fake.executed_deg))
+    p = np.array([chain.fk(x).position_m for x in q])
+    tcp = np.linalg.norm(np.diff(p, axis=0), axis=1) / fake.cycle_s
+    # The TCP of the cell's own tool, from the executed angles: under the cap, and moving.
+    assert tcp.max() <= cell_cfg.safety.tcp_speed_m_s
+    assert tcp.max() > 0.02

@@ -264,6 +264,9 @@ class RobotSession:
         cfg = self.cell.controller.stream_motion(
             request_force=self.cell.ft.source == "stream_motion"
         )
+        # The wire's TCP speed stays under the cell's safety limit too, not only the
+        # controller's 750 mm/s: the tracker converging on a shaped target can outrun it.
+        cfg = cfg.model_copy(update={"tcp_speed_cap_m_s": self.cell.safety.tcp_speed_m_s})
         return StreamMotionClient(cfg, self.chain, self.clock)
 
     def _launch_program(self) -> RMIClient | None:

@@ -54,7 +54,13 @@ from vfal.drivers.pose_config import PoseConfig
 from vfal.drivers.realtime_clock import MonotonicClock
 from vfal.interfaces import Clock, ToolState
 from vfal.kinematics import Chain, solve_ik
-from vfal.safety.jerk_limiter import TrackerState, brake_step, desired_velocity, velocity_step
+from vfal.safety.jerk_limiter import (
+    AxisLimits,
+    TrackerState,
+    brake_step,
+    desired_velocity,
+    velocity_step,
+)
 from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
@@ -62,6 +68,7 @@ FloatArray = NDArray[np.float64]
 STREAM_MOTION_PORT = 60015
 
 TCP_SOFT_CAP_FRACTION = 0.85
+TCP_SCALE_REFRESH_CYCLES = 5  # statuses between refreshes of the TCP velocity scale (40 ms)
 STOP_RESEND_S = 0.05  # the stop packet is sent again this often while statuses still come [s]
 STOP_LINGER_S = 1.0  # ... for at most this long [s]
 """The tracker aims at this fraction of the (margined) TCP cap; the rest absorbs the lag of
@@ -121,6 +128,9 @@ class StreamMotionConfig(BaseModel):
         ready_timeout_s: Wait after the start packet for a status with the ready-for-command
             bit (bit 0) before streaming, as FANUC's driver does [s].
         limit_margin: Fraction of the controller's limits the client uses (0, 1].
+        tcp_speed_cap_m_s: A TCP speed the wire must stay under, below the controller's own
+            cap (the cell's ``safety.tcp_speed_m_s``); None: the controller's cap times
+            ``limit_margin`` only [m/s].
         request_force: Ask for status type 204 (force) with a type-205 packet.
         force_sensor_type: 1 embedded, 2 external (with ``request_force``).
         tau_position_s, tau_velocity_s: Tracker time constants [s].
@@ -142,6 +152,7 @@ class StreamMotionConfig(BaseModel):
     stop_timeout_s: float = Field(default=3.0, gt=0.0, le=30.0)
     ready_timeout_s: float = Field(default=2.0, gt=0.0, le=30.0)
     limit_margin: float = Field(default=0.95, gt=0.0, le=1.0)
+    tcp_speed_cap_m_s: float | None = Field(default=None, gt=0.0, le=2.0)
     request_force: bool = False
     force_sensor_type: Literal[1, 2] = 1
     tau_position_s: float = Field(default=0.064, gt=0.0, le=1.0)
@@ -167,6 +178,7 @@ class StreamStats:
     sequence_gaps: int = 0
     gap_commands_sent: int = 0
     tcp_speed_interventions: int = 0
+    tcp_scaled_cycles: int = 0
     command_timeouts: int = 0
     stop_packets: int = 0
     ik_failures: int = 0
@@ -234,6 +246,8 @@ class StreamMotionClient:
         self._tool_cache: tuple[int, ToolState] | None = None
         self.protocol_version = pk.PROTOCOL_VERSION
         """The version negotiated at connect: min(controller's available, MAX_PROTOCOL_VERSION)."""
+        self._tcp_scale = 1.0
+        self._tcp_scale_cycles = 0
         self._commanding = False  # a command has been sent this session
         self._last_command_sent = False  # ... and one with is_last_command
         self._data_style = (
@@ -690,7 +704,7 @@ class StreamMotionClient:
     def _advance(self, now: float) -> bool:
         """Steps the tracker once; True when this is the session's last command."""
         assert self._state is not None and self.limits is not None
-        lim = self.limits.joints.scaled(self.config.limit_margin)
+        lim = self._tcp_scaled_limits(self.limits.joints.scaled(self.config.limit_margin))
         with self._lock:
             q_t, qd_ff, t_set = self._q_target, self._qdot_ff.copy(), self._target_time_s
         stale = now - t_set > self.config.command_timeout_s
@@ -721,10 +735,31 @@ class StreamMotionClient:
         timed_out = now - self._stop_started_s > self.config.stop_timeout_s
         return bool(np.all(np.abs(nxt.velocity) < at_rest_rad_s)) or timed_out
 
+    def _tcp_scaled_limits(self, lim: AxisLimits) -> AxisLimits:
+        """``lim`` with the joint velocity limits scaled so that the TCP cannot pass the cap
+        in any direction: the TCP speed is at most sum_i |J_v,i| |qdot_i|, so limits whose
+        weighted sum stays under the cap keep it there whatever the joints do (conservative).
+        Refreshed every TCP_SCALE_REFRESH_CYCLES statuses (the column norms change slowly with
+        the pose). Without it the tracker, bound by the jerk limit, overshoots a TCP-scaled
+        velocity target: the wire passed a 250 mm/s cell cap at 309 mm/s."""
+        assert self._state is not None
+        if self._tcp_scale_cycles <= 0:
+            J = self.chain.jacobian(self._state.position)[:3]
+            bound = float(np.sqrt(np.add.reduce(J * J, axis=0)) @ lim.velocity)
+            self._tcp_scale = min(1.0, self._tcp_cap_m_s / bound) if bound > 0 else 1.0
+            self._tcp_scale_cycles = TCP_SCALE_REFRESH_CYCLES
+        self._tcp_scale_cycles -= 1
+        if self._tcp_scale >= 1.0:
+            return lim
+        self.stats.tcp_scaled_cycles += 1
+        return AxisLimits(lim.velocity * self._tcp_scale, lim.acceleration, lim.jerk)
+
     @property
     def _tcp_cap_m_s(self) -> float:
         assert self.limits is not None
-        return self.limits.tcp_speed_m_s * self.config.limit_margin
+        cap = self.limits.tcp_speed_m_s * self.config.limit_margin
+        cell_cap = self.config.tcp_speed_cap_m_s
+        return cap if cell_cap is None else min(cap, cell_cap)
 
     def _tcp_speed_m_s(self, q0: FloatArray, q1: FloatArray) -> float:
         bound = float(np.sum(np.abs(q1 - q0))) * self._reach_bound_m / self._dt_s
