@@ -153,7 +153,8 @@ def parse_calibration_xml(text: str | bytes) -> NetFTCalibration:
 
 def fetch_calibration(host: str, port: int = HTTP_PORT, timeout_s: float = 2.0) -> NetFTCalibration:
     """GET ``http://host:port/netftapi2.xml`` and parse it (raises NetFTError)."""
-    url = f"http://{host}:{port}{CALIBRATION_PATH}"
+    where = f"[{host}]" if ":" in host else host  # an IPv6 literal is bracketed in a URL
+    url = f"http://{where}:{port}{CALIBRATION_PATH}"
     try:
         with urllib.request.urlopen(url, timeout=timeout_s) as reply:
             text = reply.read()
