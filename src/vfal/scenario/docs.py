@@ -80,8 +80,20 @@ def _rows(model: type[BaseModel], prefix: str) -> list[str]:
     return rows
 
 
+def _builtins() -> list[str]:
+    """The built-in scenarios with their descriptions (each file's ``description``)."""
+    from vfal.scenario.loader import builtin_names, load_scenario
+
+    rows = ["## Built-in scenarios", "", "| name | what |", "|---|---|"]
+    for name in builtin_names():
+        desc = " ".join(load_scenario(name).description.split()).replace("|", "\\|")
+        rows.append(f"| `{name}` | {desc} |")
+    return [*rows, ""]
+
+
 def render_markdown() -> str:
-    lines = [HEADER, "| field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    lines = [HEADER, *_builtins(), "## Fields", ""]
+    lines += ["| field | type | default | allowed | meaning |", "|---|---|---|---|---|"]
     lines += _rows(Scenario, "")
     return "\n".join(lines) + "\n"
 
