@@ -11,10 +11,12 @@ import pytest
 import yaml
 
 from vfal.drivers.cell import cell_from_dict
-from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig
-from vfal.drivers.fanuc.rmi import FakeRMIServer, RMIClient
+from vfal.drivers.fakes.fanuc import FakeController, FakeControllerConfig
+from vfal.drivers.fakes.netft import FakeNetFT
+from vfal.drivers.fakes.rmi import FakeRMIServer
+from vfal.drivers.fanuc.rmi import RMIClient
 from vfal.drivers.fanuc.stream_motion.client import StreamMotionClient
-from vfal.drivers.ft import FakeNetFT, NetFTSensor
+from vfal.drivers.ft import NetFTSensor
 from vfal.kinematics import Chain, load_crx10ia_l
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "cell_fake.yaml"

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig
+from vfal.drivers.fakes.fanuc import FakeController, FakeControllerConfig
+from vfal.drivers.fakes.netft import FakeNetFT
 from vfal.drivers.fanuc.stream_motion.client import StreamMotionClient, StreamMotionConfig
 from vfal.drivers.ft import (
-    FakeNetFT,
     NetFTConfig,
     NetFTError,
     NetFTSensor,

@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig
+from vfal.drivers.fakes.fanuc import FakeController, FakeControllerConfig
+from vfal.drivers.fakes.rmi import NOT_INITIALIZED_ERROR_ID, FakeRMIServer
 from vfal.drivers.fanuc.rmi import (
-    NOT_INITIALIZED_ERROR_ID,
-    FakeRMIServer,
     RMIClient,
     RMIConfig,
     RMIError,

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from vfal.drivers.fanuc.fake_controller import (
+from vfal.drivers.fakes.fanuc import (
     FakeController,
     FakeControllerConfig,
     FaultInjection,

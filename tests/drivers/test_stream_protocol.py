@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig, FaultInjection
+from vfal.drivers.fakes.fanuc import FakeController, FakeControllerConfig, FaultInjection
 from vfal.drivers.fanuc.stream_motion import packets as pk
 from vfal.drivers.fanuc.stream_motion.client import ForceUnavailableError, RobotNotReadyError
 from vfal.kinematics import Chain

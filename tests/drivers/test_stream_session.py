@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from vfal.drivers.fanuc.fake_controller import (
+from vfal.drivers.fakes.fanuc import (
     FakeController,
     FakeControllerConfig,
     FaultInjection,

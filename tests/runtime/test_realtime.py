@@ -19,12 +19,12 @@ from vfal.cli import app
 from vfal.control import ControlCommand, StepInfo, TargetObservation
 from vfal.control.stages import Stage
 from vfal.drivers.cell import load_cell
-from vfal.drivers.fanuc.fake_controller import (
+from vfal.drivers.fakes.fanuc import (
     FakeController,
     FakeControllerConfig,
     FaultInjection,
 )
-from vfal.drivers.fanuc.rmi import FakeRMIServer
+from vfal.drivers.fakes.rmi import FakeRMIServer
 from vfal.drivers.realtime_clock import MonotonicClock
 from vfal.interfaces import ToolState
 from vfal.runtime.loop import ControlLoop

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vfal.drivers.fanuc.fake_controller import FakeController
+from vfal.drivers.fakes.fanuc import FakeController
 from vfal.drivers.fanuc.stream_motion.client import StreamMotionClient, StreamMotionConfig
 from vfal.drivers.realtime_clock import MonotonicClock
 from vfal.kinematics import Chain, load_crx10ia_l

@@ -14,8 +14,8 @@ import time
 
 import typer
 
-from vfal.drivers.fanuc.fake_controller import FakeController, FakeControllerConfig, FaultInjection
-from vfal.drivers.fanuc.rmi import FakeRMIServer
+from vfal.drivers.fakes.fanuc import FakeController, FakeControllerConfig, FaultInjection
+from vfal.drivers.fakes.rmi import FakeRMIServer
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 

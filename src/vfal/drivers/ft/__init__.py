@@ -2,12 +2,11 @@
 
 from vfal.drivers.ft.base import BiasedWrenchBuffer, NoSampleError
 from vfal.drivers.ft.mounting import SensorMounting
-from vfal.drivers.ft.netft import FakeNetFT, NetFTConfig, NetFTError, NetFTSensor, RDTRecord
+from vfal.drivers.ft.netft import NetFTConfig, NetFTError, NetFTSensor, RDTRecord
 from vfal.drivers.ft.stream_motion_ft import StreamMotionWrenchSource
 
 __all__ = [
     "BiasedWrenchBuffer",
-    "FakeNetFT",
     "NetFTConfig",
     "NetFTError",
     "NetFTSensor",
