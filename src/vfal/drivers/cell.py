@@ -215,7 +215,7 @@ class SyntheticTargetSection(BaseModel):
 
 
 class RuntimeSection(BaseModel):
-    """Watchdog thresholds of the real-time loop (vfal.runtime.realtime.WatchdogConfig).
+    """Watchdog thresholds of the real-time loop (vfal.runtime.watchdog.WatchdogConfig).
 
     Attributes:
         max_late_s: A control cycle starting later than this after its deadline stops the

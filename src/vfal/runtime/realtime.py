@@ -48,192 +48,34 @@ period).
 
 from __future__ import annotations
 
-import math
 import threading
-import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from enum import StrEnum
-from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vfal.control import ControlCommand, TargetObservation
-from vfal.interfaces import Clock, ToolState
-from vfal.runtime.loop import Controller, ControlLoop, Cycle
+from vfal.interfaces import Clock
+from vfal.runtime.jitter import JITTER_BIN_EDGES_MS, JitterStats, TimedController
+from vfal.runtime.loop import ControlLoop, Cycle
+from vfal.runtime.vision_worker import SyntheticHoleCamera, TargetEstimator, VisionWorker
+from vfal.runtime.watchdog import FAULT_REASONS, StopReason, WatchdogConfig, WatchdogTrip
 from vfal.safety import SafetyLayer, SafetyState
-from vfal.spatial import Pose, Wrench
 
 FloatArray = NDArray[np.float64]
 
-JITTER_BIN_EDGES_MS = (0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, math.inf)
-"""Histogram bins of cycle lateness [ms]: fine below 1 ms (spin wake-ups), then doubling up to
-the watchdog's range."""
-
-
-class StopReason(StrEnum):
-    """Why the real-time loop ended."""
-
-    COMPLETED = "completed"
-    """The task reached its end (the controller's DONE)."""
-    TASK_FAILED = "task_failed"
-    """The controller gave up (FAILED: retries exhausted)."""
-    TIME_LIMIT = "time_limit"
-    """The session's duration ran out."""
-    OPERATOR_STOP = "operator_stop"
-    """:meth:`RealtimeLoop.request_stop` (Ctrl-C)."""
-    MISSED_DEADLINE = "missed_deadline"
-    STALE_WRENCH = "stale_wrench"
-    STALE_STATE = "stale_state"
-    NAN_COMMAND = "nan_command"
-    """The safety layer refused a non-finite command."""
-    FORCE_ABORT = "force_abort"
-    """A force or torque limit: the safety layer retreated and stopped."""
-    CONTROLLER_FAULT = "controller_fault"
-    """The robot controller reported an error or e-stop, or went silent."""
-    LOOP_ERROR = "loop_error"
-    """An exception in a cycle (the controller's or a driver's)."""
-
-
-FAULT_REASONS = frozenset(
-    {
-        StopReason.MISSED_DEADLINE,
-        StopReason.STALE_WRENCH,
-        StopReason.STALE_STATE,
-        StopReason.NAN_COMMAND,
-        StopReason.FORCE_ABORT,
-        StopReason.CONTROLLER_FAULT,
-        StopReason.LOOP_ERROR,
-    }
-)
-"""Reasons that are faults (``vfal robot`` exits 1 on them)."""
-
-
-@dataclass(frozen=True)
-class WatchdogConfig:
-    """Thresholds of the watchdog (module docstring).
-
-    Attributes:
-        max_late_s: A cycle starting later than this after its deadline stops the task [s]
-            (default 3 periods: the arm has then followed a target 4 cycles old, and the
-            client's own brake, at 50 ms without a command, is still ahead).
-        max_state_age_s: The newest robot status older than this stops the task [s] (default
-            6 periods; the client declares the controller silent at 100 ms).
-        brake_timeout_s: Longest deceleration before the loop ends anyway [s] (a 0.25 m/s
-            set-point stops in ~0.2 s at the default 2 m/s^2 and 50 m/s^3).
-    """
-
-    max_late_s: float = 0.024
-    max_state_age_s: float = 0.048
-    brake_timeout_s: float = 2.0
-
-    def __post_init__(self) -> None:
-        for name, hi in (("max_late_s", 0.5), ("max_state_age_s", 1.0), ("brake_timeout_s", 30.0)):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 < v <= hi):
-                raise ValueError(f"{name}: {v} is outside the allowed range (0, {hi}] s")
-
-
-class JitterStats:
-    """Lateness of every cycle [s], summarised in ms."""
-
-    def __init__(self) -> None:
-        self._late_s: list[float] = []
-
-    def add(self, late_s: float) -> None:
-        self._late_s.append(late_s)
-
-    @property
-    def count(self) -> int:
-        return len(self._late_s)
-
-    def percentile_ms(self, q: float) -> float:
-        if not self._late_s:
-            return 0.0
-        return float(np.percentile(self._late_s, q) * 1e3)
-
-    def max_ms(self) -> float:
-        return max(self._late_s, default=0.0) * 1e3
-
-    def histogram(self) -> dict[str, list[float] | list[int]]:
-        """Counts per bin of :data:`JITTER_BIN_EDGES_MS` (``edges_ms`` has one more entry)."""
-        counts, _ = np.histogram(np.asarray(self._late_s) * 1e3, bins=JITTER_BIN_EDGES_MS)
-        return {"edges_ms": list(JITTER_BIN_EDGES_MS), "counts": [int(c) for c in counts]}
-
-    def summary(self) -> dict[str, Any]:
-        return {
-            "jitter_p50_ms": self.percentile_ms(50),
-            "jitter_p99_ms": self.percentile_ms(99),
-            "jitter_max_ms": self.max_ms(),
-            "jitter_histogram": self.histogram(),
-        }
-
-
-class TimedController:
-    """Wraps a controller and records how long each ``step`` takes [s] (perf_counter)."""
-
-    def __init__(self, inner: Controller) -> None:
-        self.inner = inner
-        self.step_s: list[float] = []
-
-    def step(
-        self,
-        now_s: float,
-        tool_state: ToolState,
-        wrench: Wrench | None,
-        new_observations: list[TargetObservation],
-    ) -> ControlCommand:
-        t = time.perf_counter()
-        cmd = self.inner.step(now_s, tool_state, wrench, new_observations)
-        self.step_s.append(time.perf_counter() - t)
-        return cmd
-
-    def summary(self) -> dict[str, float]:
-        s = np.asarray(self.step_s) * 1e3 if self.step_s else np.zeros(1)
-        return {
-            "controller_step_p50_ms": float(np.percentile(s, 50)),
-            "controller_step_p99_ms": float(np.percentile(s, 99)),
-            "controller_step_max_ms": float(np.max(s)),
-        }
-
-
-@dataclass
-class WatchdogTrip:
-    """What stopped the loop, and when (times on the loop's clock [s]).
-
-    Attributes:
-        reason: Why.
-        detail: Human-readable detail.
-        detected_s: When the rule fired.
-        stop_command_s: Start of the first cycle whose command brakes (None: nothing could be
-            commanded, e.g. a controller fault).
-        fault_s: When the fault began, where known (the last F/T sample for a stale wrench).
-        rest_s: When the set-point reached rest (None if it did not within the timeout).
-    """
-
-    reason: StopReason
-    detail: str
-    detected_s: float
-    stop_command_s: float | None = None
-    fault_s: float | None = None
-    rest_s: float | None = None
-
-    def to_json(self) -> dict[str, Any]:
-        def ms(a: float | None, b: float | None) -> float | None:
-            return None if a is None or b is None else (b - a) * 1e3
-
-        return {
-            "reason": self.reason.value,
-            "detail": self.detail,
-            "detected_s": self.detected_s,
-            "stop_command_s": self.stop_command_s,
-            "fault_s": self.fault_s,
-            "rest_s": self.rest_s,
-            "fault_to_stop_command_ms": ms(self.fault_s, self.stop_command_s),
-            "stop_command_to_rest_ms": ms(self.stop_command_s, self.rest_s),
-        }
+__all__ = [
+    "FAULT_REASONS",
+    "JITTER_BIN_EDGES_MS",
+    "JitterStats",
+    "RealtimeLoop",
+    "StopReason",
+    "SyntheticHoleCamera",
+    "TargetEstimator",
+    "TimedController",
+    "VisionWorker",
+    "WatchdogConfig",
+    "WatchdogTrip",
+]
 
 
 _LAYER_REASONS = {
@@ -420,142 +262,3 @@ class RealtimeLoop:
 _RETREAT_ALLOWANCE_S = 5.0
 """Extra time a force-abort retreat may take before the loop ends anyway [s] (0.02 m at the
 retreat speed of 0.02 m/s is 1 s; the rest is margin)."""
-
-
-# ===================================================================== vision worker
-
-
-class TargetEstimator(Protocol):
-    """One capture and estimate: what the vision worker runs at its rate.
-
-    ``estimate(capture_time_s)`` captures (or is told the capture time of) one frame and
-    returns the hole estimate stamped with its capture time, and with the time it becomes
-    available if that is later than when the call returns (a modelled latency); None for a
-    dropped frame.
-    """
-
-    def estimate(self, capture_time_s: float) -> TargetObservation | None: ...
-
-
-class VisionWorker:
-    """Implements :class:`vfal.runtime.vision.VisionSource` with the estimator in its own thread.
-
-    Each capture runs ``estimator.estimate`` in the worker thread; the result is stamped
-    available no earlier than when it was actually finished, and :meth:`poll` (the control
-    loop, never blocking on vision) hands over those available by ``now_s``, oldest first.
-    An estimator exception is counted (``errors``) and the worker carries on.
-
-    Args:
-        estimator: The capture-and-estimate step.
-        clock: The runtime's clock (time stamps).
-        rate_hz: Capture rate [Hz].
-    """
-
-    def __init__(self, estimator: TargetEstimator, clock: Clock, rate_hz: float) -> None:
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"rate_hz: {rate_hz} must be > 0")
-        self.estimator = estimator
-        self.clock = clock
-        self.period_s = 1.0 / rate_hz
-        self.captures = 0
-        self.delivered = 0
-        self.errors = 0
-        self.last_error: str | None = None
-        self._pending: deque[TargetObservation] = deque(maxlen=256)
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def start(self) -> VisionWorker:
-        self._thread = threading.Thread(target=self._run, name="vfal-vision", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-
-    def __enter__(self) -> VisionWorker:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def poll(self, now_s: float) -> list[TargetObservation]:
-        out = []
-        with self._lock:
-            while self._pending and self._pending[0].available_time_s <= now_s:
-                out.append(self._pending.popleft())
-        self.delivered += len(out)
-        return out
-
-    def _run(self) -> None:
-        t_next = self.clock.now_s()
-        while not self._stop.is_set():
-            t_cap = self.clock.now_s()
-            try:
-                obs = self.estimator.estimate(t_cap)
-            except Exception as e:
-                self.errors += 1
-                self.last_error = f"{type(e).__name__}: {e}"
-                obs = None
-            self.captures += 1
-            if obs is not None:
-                done = self.clock.now_s()
-                if obs.available_time_s < done:
-                    obs = replace(obs, available_time_s=done)
-                with self._lock:
-                    self._pending.append(obs)
-            t_next += self.period_s
-            now = self.clock.now_s()
-            while t_next <= now:  # fell behind: skip captures rather than burst
-                t_next += self.period_s
-            # A plain sleep, not the clock's spin: the control loop needs the CPU more.
-            self._stop.wait(t_next - now)
-
-
-@dataclass
-class SyntheticHoleCamera:
-    """The fake cell's stand-in for a camera (there is none on the fake controller).
-
-    The hole is ``T_base_hole`` moved by ``amplitude_m * sin(2 pi t / period_s)`` (base frame);
-    each estimate adds white Gaussian noise of std ``position_noise_m`` per position component
-    and ``rotation_noise_rad`` per rotation-vector component, and becomes available
-    ``latency_s`` after capture.
-
-    Attributes:
-        T_base_hole: Hole frame at rest in the robot base frame (+z into the hole).
-        amplitude_m: (3,) motion amplitude per base axis [m].
-        period_s: Motion period [s].
-        latency_s: Capture-to-availability delay [s].
-        position_noise_m: Position noise std [m].
-        rotation_noise_rad: Rotation noise std [rad].
-        seed: Noise seed.
-    """
-
-    T_base_hole: Pose
-    amplitude_m: FloatArray = field(default_factory=lambda: np.zeros(3))
-    period_s: float = 10.0
-    latency_s: float = 0.08
-    position_noise_m: float = 7e-4
-    rotation_noise_rad: float = math.radians(0.3)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        self._rng = np.random.default_rng(self.seed)
-
-    def true_pose(self, t_s: float) -> Pose:
-        s = math.sin(2.0 * math.pi * t_s / self.period_s)
-        return Pose(self.T_base_hole.position_m + self.amplitude_m * s, self.T_base_hole.rotation)
-
-    def estimate(self, capture_time_s: float) -> TargetObservation:
-        T = self.true_pose(capture_time_s)
-        dp = self._rng.normal(0.0, self.position_noise_m, 3)
-        dr = self._rng.normal(0.0, self.rotation_noise_rad, 3)
-        R = Pose.from_position_rotvec(np.zeros(3), dr).rotation @ T.rotation
-        return TargetObservation(
-            capture_time_s,
-            capture_time_s + self.latency_s,
-            Pose(T.position_m + dp, R),
-        )

@@ -42,16 +42,11 @@ from vfal.drivers.fanuc.stream_motion.client import (
 from vfal.drivers.ft import NetFTError, NetFTSensor, NoSampleError, StreamMotionWrenchSource
 from vfal.drivers.realtime_clock import MonotonicClock
 from vfal.kinematics import Chain, load_crx10ia_l
+from vfal.runtime.jitter import TimedController
 from vfal.runtime.loop import Controller, ControlLoop, Cycle
-from vfal.runtime.realtime import (
-    FAULT_REASONS,
-    RealtimeLoop,
-    StopReason,
-    SyntheticHoleCamera,
-    TimedController,
-    VisionWorker,
-    WatchdogConfig,
-)
+from vfal.runtime.realtime import RealtimeLoop
+from vfal.runtime.vision_worker import SyntheticHoleCamera, VisionWorker
+from vfal.runtime.watchdog import FAULT_REASONS, StopReason, WatchdogConfig
 from vfal.safety import SafetyLayer, SafetyState
 
 STAGE_ORDER = (
