@@ -24,7 +24,6 @@ file, the field, the value and what is allowed, before anything is opened or sen
 
 from __future__ import annotations
 
-import ipaddress
 import math
 from pathlib import Path
 from typing import Any, Literal
@@ -32,6 +31,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from vfal.drivers.addresses import ip_literal
 from vfal.drivers.fanuc.rmi import RMI_PORT, RMIConfig
 from vfal.drivers.fanuc.stream_motion.client import STREAM_MOTION_PORT, StreamMotionConfig
 from vfal.drivers.ft.mounting import SensorMounting
@@ -42,13 +42,6 @@ from vfal.safety import SafetyConfig
 
 class CellFileError(ValueError):
     """A cell file that cannot be used; the message lists every problem."""
-
-
-def _ip(v: str) -> str:
-    try:
-        return str(ipaddress.ip_address(v))
-    except ValueError as e:
-        raise ValueError(f"{v!r} is not an IP address literal (no name lookups)") from e
 
 
 class ControllerSection(BaseModel):
@@ -81,7 +74,7 @@ class ControllerSection(BaseModel):
     @field_validator("host")
     @classmethod
     def _host(cls, v: str) -> str:
-        return _ip(v)
+        return ip_literal(v)
 
     def stream_motion(self, *, request_force: bool) -> StreamMotionConfig:
         return StreamMotionConfig(
@@ -135,7 +128,7 @@ class FTSection(BaseModel):
     @field_validator("host")
     @classmethod
     def _host(cls, v: str | None) -> str | None:
-        return None if v is None else _ip(v)
+        return None if v is None else ip_literal(v)
 
     @model_validator(mode="after")
     def _netft_needs_host(self) -> FTSection:

@@ -17,7 +17,6 @@ does not wait for its own (STREAM_MOTN only returns when streaming ends).
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import socket
 import time
@@ -25,8 +24,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field
 
+from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.fanuc.stream_motion.units import (
     joints_deg,
     joints_rad,
@@ -60,7 +60,7 @@ class RMIConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    host: str
+    host: IPLiteral
     port: int = Field(default=RMI_PORT, ge=1, le=65535)
     timeout_s: float = Field(default=30.0, gt=0.0, le=600.0)
     max_linear_speed_mm_s: float = Field(default=100.0, gt=0.0, le=750.0)
@@ -68,14 +68,6 @@ class RMIConfig(BaseModel):
     group: int = Field(default=1, ge=1, le=8)
     utool: int = Field(default=1, ge=0, le=10)
     uframe: int = Field(default=0, ge=0, le=9)
-
-    @field_validator("host")
-    @classmethod
-    def _ip(cls, v: str) -> str:
-        try:
-            return str(ipaddress.ip_address(v))
-        except ValueError as e:
-            raise ValueError(f"host: {v!r} is not an IP address literal") from e
 
 
 class _LineSocket:

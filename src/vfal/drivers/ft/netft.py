@@ -30,7 +30,6 @@ refused, since a wrong count silently rescales every force and the force abort w
 
 from __future__ import annotations
 
-import ipaddress
 import socket
 import struct
 import threading
@@ -40,8 +39,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.ft.base import BiasedWrenchBuffer
 from vfal.drivers.ft.mounting import SensorMounting
 from vfal.drivers.realtime_clock import MonotonicClock
@@ -180,7 +180,7 @@ class NetFTConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    host: str
+    host: IPLiteral
     port: int = Field(default=RDT_PORT, ge=1, le=65535)
     counts_per_force: float | None = Field(default=None, gt=0.0)
     counts_per_torque: float | None = Field(default=None, gt=0.0)
@@ -200,14 +200,6 @@ class NetFTConfig(BaseModel):
                 f"(got {self.counts_per_force}, {self.counts_per_torque})"
             )
         return self
-
-    @field_validator("host")
-    @classmethod
-    def _ip(cls, v: str) -> str:
-        try:
-            return str(ipaddress.ip_address(v))
-        except ValueError as e:
-            raise ValueError(f"host: {v!r} is not an IP address literal") from e
 
 
 class NetFTSensor:

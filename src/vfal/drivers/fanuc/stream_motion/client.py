@@ -31,7 +31,6 @@ robot base frame. Only ``config.host:config.port`` is ever sent to (the socket i
 
 from __future__ import annotations
 
-import ipaddress
 import socket
 import threading
 import time
@@ -41,8 +40,9 @@ from typing import Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field
 
+from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.fanuc.stream_motion import packets as pk
 from vfal.drivers.fanuc.stream_motion.limits import StreamLimits
 from vfal.drivers.fanuc.stream_motion.units import (
@@ -101,16 +101,6 @@ class RobotNotReadyError(StreamMotionError):
     """The first status shows the robot in error or e-stopped."""
 
 
-def _ip_literal(host: str) -> str:
-    try:
-        return str(ipaddress.ip_address(host))
-    except ValueError as e:
-        raise ValueError(
-            f"host: {host!r} is not an IP address literal (no name lookups: a client only sends "
-            "to the address it is given)"
-        ) from e
-
-
 class StreamMotionConfig(BaseModel):
     """Client settings. Defaults suit a CRX on an R-30iB Mini Plus.
 
@@ -141,7 +131,7 @@ class StreamMotionConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    host: str
+    host: IPLiteral
     port: int = Field(default=STREAM_MOTION_PORT, ge=1, le=65535)
     command_mode: Literal["joint", "cartesian"] = "joint"
     start_move: int = Field(default=3, ge=1, le=9)
@@ -159,11 +149,6 @@ class StreamMotionConfig(BaseModel):
     tau_velocity_s: float = Field(default=0.016, gt=0.0, le=1.0)
     T_userframe_base: PoseConfig = PoseConfig()
     T_tool_utool: PoseConfig = PoseConfig()
-
-    @field_validator("host")
-    @classmethod
-    def _check_host(cls, v: str) -> str:
-        return _ip_literal(v)
 
 
 @dataclass
