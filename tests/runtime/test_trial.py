@@ -101,3 +101,22 @@ def test_wrench_metrics_move_the_torque_to_the_sensor_origin() -> None:
     assert tm == pytest.approx((L * 2.0) ** 2 + 0.01, rel=1e-12)
     with pytest.raises(ValueError, match="wrenches_tcp"):
         wrench_metrics(np.zeros((0, 6)), L)
+
+
+def test_the_controller_takes_its_period_from_the_scenario() -> None:
+    from vfal.runtime.trial import trial_controller_config
+
+    base = load_scenario("3d")
+    slow = base.model_copy(
+        update={"controller": base.controller.model_copy(update={"control_period_s": 0.016})}
+    )
+    cfg = trial_controller_config("vfal", slow)
+    assert cfg.control_period_s == 0.016 and cfg.fin_peaks.expected_peaks == slow.nut.fins
+    # The built-in scenarios' 8 ms is the controller's own default: the trials are unchanged.
+    assert trial_controller_config("vfal", base).control_period_s == 0.008
+    # A period longer than the vision period is refused by the controller's own rule.
+    odd = base.model_copy(
+        update={"controller": base.controller.model_copy(update={"control_period_s": 0.1})}
+    )
+    with pytest.raises(ValueError, match="control_period_s"):
+        trial_controller_config("vfal", odd)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfal.control import TargetObservation, VFALController, method_config, method_names
+from vfal.control import TargetObservation, VFALController, method_names
 from vfal.envs.insertion import MovableHoleInsertionEnv, observed_wrench, pose_from12
 from vfal.interfaces import ToolState
 
@@ -42,11 +42,10 @@ class ReferencePolicy:
             raise ValueError("reference policies decide every period: use hold_periods=1")
         self.method = method
         self.env = inner
-        cfg = method_config(method, lambda_reg=lambda_reg)
-        fins = inner.scenario.nut.fins  # the operator knows the fastener (as vfal run)
-        self._cfg = cfg.model_copy(
-            update={"fin_peaks": cfg.fin_peaks.model_copy(update={"expected_peaks": fins})}
-        )
+        from vfal.runtime.trial import trial_controller_config
+
+        # The same configuration as `vfal run` (the scenario's period, the nut's fin count).
+        self._cfg = trial_controller_config(method, inner.scenario, lambda_reg)
         self.reset()
 
     def reset(self) -> None:

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from vfal.control import VFALController, method_config
+from vfal.control import ControllerConfig, VFALController, method_config
 from vfal.control.stages import Event, Stage
 from vfal.perception.fast_estimator import FieldOfView
 from vfal.runtime.frames import FrameSink, RenderingVision, TappedCamera
@@ -181,6 +181,20 @@ def make_vision(cell: SimCell, estimator: str, frames: TappedCamera | None = Non
     raise ValueError(f"unknown estimator {estimator!r}: allowed values {list(ESTIMATORS)}")
 
 
+def trial_controller_config(
+    method: str, scenario: Scenario, lambda_reg: float | None = None
+) -> ControllerConfig:
+    """The method's controller configuration for a trial on ``scenario``: the controller's
+    period is the scenario's arm controller period (one value, read from the scenario and
+    validated with the rest), and the fin-peak monitor expects the nut's fin count (the user
+    knows the fastener; the paper's recovery checks for "the expected peak")."""
+    cfg = method_config(method, lambda_reg=lambda_reg)
+    data = cfg.model_dump()
+    data["control_period_s"] = scenario.controller.control_period_s
+    data["fin_peaks"]["expected_peaks"] = scenario.nut.fins
+    return type(cfg).model_validate(data)
+
+
 def run_trial(
     scenario: Scenario,
     method: str,
@@ -202,12 +216,7 @@ def run_trial(
 
     wall0 = time.perf_counter()
     cell = SimCell(scenario, seed)
-    cfg = method_config(method, lambda_reg=lambda_reg)
-    # The user knows the fastener: the fin-peak monitor expects the nut's fin count (the
-    # paper's recovery checks for "the expected peak"), as a cell operator would configure it.
-    cfg = cfg.model_copy(
-        update={"fin_peaks": cfg.fin_peaks.model_copy(update={"expected_peaks": scenario.nut.fins})}
-    )
+    cfg = trial_controller_config(method, scenario, lambda_reg)
     controller = VFALController(cfg)
     tap = TappedCamera(cell.camera()) if frame_sinks else None
     vision = make_vision(cell, estimator or scenario.vision.estimator, tap)
