@@ -1,5 +1,5 @@
 # Sourced by the Quickstart scripts: creates .venv with python3 and installs exactly the
-# versions of requirements/lock.txt (hash-checked), then the project itself (editable, without
+# versions of requirements/lock.txt, the export of uv.lock (hash-checked), then the project itself (editable, without
 # dependencies). A .venv made from another lock file is made anew, so a checkout always runs in
 # the environment its lock file names. requirements/README.md says how to refresh the lock.
 set -euo pipefail
