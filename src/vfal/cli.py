@@ -273,57 +273,20 @@ def bench_cmd(
     """
     from vfal.experiments import BenchError, resolve_tables, run_sweep
     from vfal.experiments.report import write_report
-
-    if tables == ["sweep"]:
-        _bench_sweep(scenario, param, values, method or [], trials, workers, out, backend,
-                     estimator, record_seeds, plots, progress, allow_mixed)  # fmt: skip
-        return
-    if param is not None or values is not None:
-        _fail("error: --param and --values belong to `vfal bench sweep`")
-    try:
-        defs = resolve_tables(tables or [], scenario, method or [])
-        summary = run_sweep(
-            defs,
-            trials,
-            out,
-            workers=workers,
-            backend=backend,
-            estimator=estimator,
-            record_seeds=record_seeds,
-            progress=progress,
-            allow_mixed=allow_mixed,
-        )
-    except BenchError as err:
-        _fail(f"error: {err}")
-        return
-    report = write_report(out, defs, plots=plots)
-    typer.echo(json.dumps({**summary.as_dict(), "report": str(report)}))
-
-
-def _bench_sweep(
-    scenario: str | None,
-    param: str | None,
-    values: str | None,
-    methods: list[str],
-    trials: int,
-    workers: int,
-    out: Path,
-    backend: str,
-    estimator: str | None,
-    record_seeds: int,
-    plots: bool,
-    progress: bool,
-    allow_mixed: bool,
-) -> None:
-    from vfal.experiments import BenchError, run_sweep
     from vfal.experiments.sweep import SweepError, parse_values, sweep_tables, write_sweep_report
 
-    if scenario is None or param is None or values is None:
+    sweep = tables == ["sweep"]
+    if sweep and (scenario is None or param is None or values is None):
         _fail("error: `vfal bench sweep` needs --scenario, --param and --values")
-        return
+    if not sweep and (param is not None or values is not None):
+        _fail("error: --param and --values belong to `vfal bench sweep`")
+    fields = None
     try:
-        vals = parse_values(values)
-        defs, fields = sweep_tables(scenario, param, vals, methods, out)
+        if sweep:
+            assert scenario is not None and param is not None and values is not None
+            defs, fields = sweep_tables(scenario, param, parse_values(values), method or [], out)
+        else:
+            defs = resolve_tables(tables or [], scenario, method or [])
         summary = run_sweep(
             defs,
             trials,
@@ -339,7 +302,7 @@ def _bench_sweep(
     except (BenchError, SweepError) as err:
         _fail(f"error: {err}")
         return
-    report = write_sweep_report(out, plots=plots)
+    report = write_sweep_report(out, plots=plots) if sweep else write_report(out, defs, plots=plots)
     typer.echo(json.dumps({**summary.as_dict(), "report": str(report)}))
 
 

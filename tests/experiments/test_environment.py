@@ -1,6 +1,7 @@
 """Every result carries the environment it was measured in; a sweep does not mix two."""
 
 import json
+import re
 from pathlib import Path
 
 import mujoco
@@ -26,8 +27,9 @@ def test_environment_names_the_versions_in_use() -> None:
     assert env["scipy"] == scipy.__version__
     assert env["vfal"] == vfal.__version__
     assert {"git_commit", "git_dirty", "python", "platform", "scenario_sha256"} <= set(env)
-    # Run from a checkout (as the tests are): the commit is a 40-hex SHA.
-    assert env["git_commit"] is None or len(env["git_commit"]) == 40
+    # The tests run from a checkout (CI's is a clone): the commit is a 40-hex SHA.
+    assert re.fullmatch(r"[0-9a-f]{40}", env["git_commit"])
+    assert env["git_dirty"] in (True, False)
 
 
 def test_scenario_hash_follows_every_resolved_field() -> None:

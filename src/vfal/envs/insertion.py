@@ -37,6 +37,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from vfal.control import TargetObservation
+from vfal.control.config import InsertionConfig
 from vfal.control.so3 import exp3
 from vfal.interfaces import ToolState
 from vfal.safety import SafetyLayer, SafetyState
@@ -56,14 +57,19 @@ NO_ESTIMATE_AGE_S = 1e9  # vision_age_s before the first estimate [s]
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """The reward's weights (see the module docstring)."""
+    """The reward's weights and the world's two thresholds (see the module docstring).
 
-    wrench_weight: float = 1e-3
-    time_weight: float = 1e-3
+    ``f_max_n`` (completion) and ``contact_threshold_n`` (the stage flag) default to the
+    paper's methods' own values (:class:`vfal.control.config.InsertionConfig`), so an episode
+    completes where a method's trial does.
+    """
+
+    wrench_weight: float = 1e-3  # [1/N^2]: a 10 N contact costs 0.1 per period
+    time_weight: float = 1e-3  # per period: 1.25 over a 10 s episode
     success_reward: float = 1.0
     failure_penalty: float = 1.0
-    f_max_n: float = -30.0
-    contact_threshold_n: float = 2.5
+    f_max_n: float = InsertionConfig().f_max_n
+    contact_threshold_n: float = InsertionConfig().contact_threshold_n
 
 
 def _pose12(T: Pose) -> FloatArray:

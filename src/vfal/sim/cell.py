@@ -306,7 +306,9 @@ class SimCell:
         a0 = int(self.a_fin[0])
         # fin_z, fin_x, fin_y are declared together, in this order.
         assert list(self.a_fin) == [a0, a0 + 1, a0 + 2]
-        self._fin_bias = m.actuator_biasprm[a0 : a0 + 3, :3]
+        # (b0, b1) of each fin actuator's affine bias; b2, the velocity term, stays 0: the
+        # bore drag is the fin_drag tendon's friction constraint.
+        self._fin_bias = m.actuator_biasprm[a0 : a0 + 3, :2]
         self._drag_level_n = m.tendon_frictionloss[self.t_drag : self.t_drag + 1]
         self._fin_force_n = d.actuator_force[a0 : a0 + 3]
         # The integrator states of the servo's and the base drive's position actuators:
@@ -549,12 +551,11 @@ class SimCell:
         k_lat = fin.lateral_stiffness_n_m
         # Rows fin_z, fin_x, fin_y of force = b0 + b1 * length, exact at the present state.
         # Centring acts about the axis crossing; expressed about the tip's offset. One write
-        # for the three actuators. No velocity term: the bore drag is the fin_drag tendon's
-        # friction constraint, which MuJoCo's solver resolves at every step.
+        # for the three actuators.
         self._fin_bias[:] = [
-            [fin.force_n - fin.stiffness_n_m * depth, fin.stiffness_n_m, 0.0],
-            [-k_lat * (c0 - p0), -k_lat, 0.0],
-            [-k_lat * (c1 - p1), -k_lat, 0.0],
+            [fin.force_n - fin.stiffness_n_m * depth, fin.stiffness_n_m],
+            [-k_lat * (c0 - p0), -k_lat],
+            [-k_lat * (c1 - p1), -k_lat],
         ]
         self._drag_level_n[0] = fin.drag_n
 

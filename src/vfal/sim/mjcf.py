@@ -147,6 +147,15 @@ def _arm_xml(arm: ArmSpec, tool_xml: str) -> str:
     return "\n".join(out)
 
 
+HELD_PART_RADIUS_M = 0.01  # the held part's mass sits ~1 cm from its axes (30 g nut and bowl)
+
+
+def held_inertia_kgm2(held_mass_kg: float) -> float:
+    """The held part's own rotational inertia about its centre of mass, m r^2 [kg m^2]
+    (the tilt joints add GRIP_HINGE_ARMATURE_KGM2 of the bowl's elastomer on top)."""
+    return held_mass_kg * HELD_PART_RADIUS_M**2
+
+
 def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
     g, nut = scn.gripper, scn.nut
     R = arm.T_flange_toolplate.rotation
@@ -157,7 +166,7 @@ def _tool_xml(scn: Scenario, arm: ArmSpec, geo: CellGeometry) -> str:
     # The held part's own rotational inertia is tiny (30 g at ~1 cm); the bowl's elastomer
     # that turns with it adds more. Together they set the tilt mode's frequency, which must stay
     # well below 1 / timestep for the 1 ms step to be stable under contact.
-    inertia_rot = m * (0.01**2)  # the held part's own, about its centre of mass
+    inertia_rot = held_inertia_kgm2(m)  # the held part's own, about its centre of mass
     c_lat = 2 * zeta * math.sqrt(g.lateral_stiffness_n_m * m)
     c_ax = 2 * zeta * math.sqrt(g.axial_stiffness_n_m * m)
     c_rot = (

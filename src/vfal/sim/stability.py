@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 from vfal.scenario import Scenario
-from vfal.sim.mjcf import GRIP_HINGE_ARMATURE_KGM2, MM
+from vfal.sim.mjcf import GRIP_HINGE_ARMATURE_KGM2, MM, held_inertia_kgm2
 from vfal.sim.pushnut import K_BACK_N_M
 
 MAX_OMEGA_DT = 1.8
@@ -48,6 +48,7 @@ class StiffMode:
 
 def _fins_at_once(span_mm: float, pitch_mm: float) -> int:
     """How many fins can lie in a window ``span_mm`` long at once, fins ``pitch_mm`` apart."""
+    # (1e-9 keeps an exact multiple, e.g. a 2 mm window at a 2 mm pitch, from rounding up.)
     return max(1, math.ceil(span_mm / pitch_mm - 1e-9))
 
 
@@ -67,7 +68,7 @@ def stiff_modes(scn: Scenario) -> list[StiffMode]:
     k_fin_axial = max(2.0 * f_pk * slope / dmax_m, nut.jam_stiffness_n_mm / MM, K_BACK_N_M)
     # Lateral, per fin: the centring stiffness F_pk / dmax at full compression.
     k_fin_lateral = f_pk / dmax_m
-    inertia_rot = m * 0.01**2 + GRIP_HINGE_ARMATURE_KGM2  # as in vfal.sim.mjcf
+    inertia_rot = held_inertia_kgm2(m) + GRIP_HINGE_ARMATURE_KGM2  # the tilt joints' inertia
     modes = [
         StiffMode(
             "axial: gripper spring + fins",

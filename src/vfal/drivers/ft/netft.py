@@ -240,6 +240,8 @@ class NetFTSensor:
 
     def _check_calibration(self) -> None:
         cfg = self.config
+        # An HTTP round trip to the sensor's small web server: at least 1 s, however short the
+        # RDT reply timeout is.
         cal = fetch_calibration(cfg.host, cfg.http_port, timeout_s=max(1.0, cfg.reply_timeout_s))
         if cal.force_unit not in SI_FORCE_UNITS or cal.torque_unit not in SI_TORQUE_UNITS:
             raise NetFTError(

@@ -69,8 +69,11 @@ STREAM_MOTION_PORT = 60015
 
 TCP_SOFT_CAP_FRACTION = 0.85
 TCP_SCALE_REFRESH_CYCLES = 5  # statuses between refreshes of the TCP velocity scale (40 ms)
+_HALTED = pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED
+"""robot_status bits that mean the arm is halted (in error or e-stopped)."""
 STOP_RESEND_S = 0.05  # the stop packet is sent again this often while statuses still come [s]
 STOP_LINGER_S = 1.0  # ... for at most this long [s]
+STOP_QUIET_SLACK_S = 0.004  # silence counted as ended: two cycles plus this (a late status) [s]
 """The tracker aims at this fraction of the (margined) TCP cap; the rest absorbs the lag of
 the jerk-limited velocity loop and the curvature of the joint-to-TCP map."""
 
@@ -233,6 +236,8 @@ class StreamMotionClient:
         """The version negotiated at connect: min(controller's available, MAX_PROTOCOL_VERSION)."""
         self._tcp_scale = 1.0
         self._tcp_scale_cycles = 0
+        self._lim_margin: AxisLimits | None = None  # the controller's limits at limit_margin
+        self._lim_tcp: AxisLimits | None = None  # ... with the TCP velocity scale
         self._commanding = False  # a command has been sent this session
         self._last_command_sent = False  # ... and one with is_last_command
         self._data_style = (
@@ -413,32 +418,22 @@ class StreamMotionClient:
         if self._sock is None or self.limits is None:
             raise StreamMotionError("start() before connect()")
         ver = self.protocol_version
-        self._send(pk.StopPacket(version_no=ver).to_bytes())
+        self._send_stop()
         self._send(pk.StartPacket(version_no=ver).to_bytes())
-        deadline = time.monotonic() + self.config.reply_timeout_s
-        status: pk.StatusPacket | None = None
-        while status is None:
-            data = self._recv_until(deadline)
-            if data is None:
-                raise ControllerUnreachableError(
-                    f"no status from {self._address} within {self.config.reply_timeout_s} s of "
-                    "the start packet: is the STREAM_MOTN program running (launch it over RMI)?"
-                )
-            try:
-                pkt = pk.decode_robot_packet(data)
-            except pk.PacketError:
-                self.stats.malformed += 1
-                continue
-            if isinstance(pkt, pk.StatusPacket):
-                status = pkt
+        status = self._next_status(time.monotonic() + self.config.reply_timeout_s)
+        if status is None:
+            raise ControllerUnreachableError(
+                f"no status from {self._address} within {self.config.reply_timeout_s} s of "
+                "the start packet: is the STREAM_MOTN program running (launch it over RMI)?"
+            )
         if status.version_no != ver:
-            self._send(pk.StopPacket(version_no=ver).to_bytes())
+            self._send_stop()
             raise ProtocolVersionError(
                 f"status packet version {status.version_no} from {self._address}; the session "
                 f"was started at version {ver}"
             )
-        if status.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
-            self._send(pk.StopPacket(version_no=ver).to_bytes())
+        if status.robot_status & _HALTED:
+            self._send_stop()
             raise RobotNotReadyError(
                 f"robot_status {status.robot_status:#04x} (error or e-stop) at start; reset the "
                 "controller before streaming"
@@ -465,27 +460,37 @@ class StreamMotionClient:
         it (FANUC's driver waits for the bit up to 2 s)."""
         deadline = time.monotonic() + self.config.ready_timeout_s
         while not status.status & pk.StatusBits.WAITING_FOR_COMMAND:
-            data = self._recv_until(deadline)
-            if data is None:
-                self._send(pk.StopPacket(version_no=self.protocol_version).to_bytes())
+            nxt = self._next_status(deadline)
+            if nxt is None:
+                self._send_stop()
                 raise RobotNotReadyError(
                     f"{self._address} did not report ready for command (status bit 0) within "
                     f"{self.config.ready_timeout_s} s of the start packet (status "
                     f"{status.status:#04x})"
                 )
+            if nxt.robot_status & _HALTED:
+                self._send_stop()
+                raise RobotNotReadyError(
+                    f"robot_status {nxt.robot_status:#04x} (error or e-stop) before ready"
+                )
+            status = nxt
+        return status
+
+    def _next_status(self, deadline: float) -> pk.StatusPacket | None:
+        """The next status packet before ``deadline`` (other and malformed datagrams skipped,
+        the malformed counted), None if none came."""
+        while (data := self._recv_until(deadline)) is not None:
             try:
                 pkt = pk.decode_robot_packet(data)
             except pk.PacketError:
                 self.stats.malformed += 1
                 continue
             if isinstance(pkt, pk.StatusPacket):
-                if pkt.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
-                    self._send(pk.StopPacket(version_no=self.protocol_version).to_bytes())
-                    raise RobotNotReadyError(
-                        f"robot_status {pkt.robot_status:#04x} (error or e-stop) before ready"
-                    )
-                status = pkt
-        return status
+                return pkt
+        return None
+
+    def _send_stop(self) -> None:
+        self._send(pk.StopPacket(version_no=self.protocol_version).to_bytes())
 
     def stop(self) -> None:
         """Decelerates to rest, sends ``is_last_command = 1``, then the stop packet, again every
@@ -510,27 +515,20 @@ class StreamMotionClient:
         """Answers the next status (within STOP_LINGER_S: a link blackout may be ending) with
         the held position and ``is_last_command``: the end of a session a fault cut short."""
         deadline = time.monotonic() + STOP_LINGER_S
-        while (data := self._recv_until(deadline)) is not None:
-            try:
-                pkt = pk.decode_robot_packet(data)
-            except pk.PacketError:
-                continue
-            if isinstance(pkt, pk.StatusPacket) and (
-                self._last_seq is None or pkt.sequence_no > self._last_seq
-            ):
-                self._last_seq = pkt.sequence_no
-                self._send_command(pkt.sequence_no, True)
+        while (s := self._next_status(deadline)) is not None:
+            if self._last_seq is None or s.sequence_no > self._last_seq:
+                self._last_seq = s.sequence_no
+                self._send_command(s.sequence_no, True)
                 return
 
     def _stop_until_silent(self) -> None:
         """The stop packet, repeated until no status has come for two cycles (the controller
         ended the session), for at most STOP_LINGER_S; counts the packets in ``stop_packets``."""
         assert self._sock is not None
-        stop = pk.StopPacket(version_no=self.protocol_version).to_bytes()
         t_end = time.monotonic() + STOP_LINGER_S
-        quiet_s = 2.0 * self._dt_s + 0.004
+        quiet_s = 2.0 * self._dt_s + STOP_QUIET_SLACK_S
         while True:
-            self._send(stop)
+            self._send_stop()
             self.stats.stop_packets += 1
             t_resend = min(t_end, time.monotonic() + STOP_RESEND_S)
             last_status = time.monotonic()
@@ -654,7 +652,7 @@ class StreamMotionClient:
         first = self._last_seq is None
         gap = 0 if self._last_seq is None else s.sequence_no - self._last_seq - 1
         self._last_seq = s.sequence_no
-        if s.robot_status & (pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED):
+        if s.robot_status & _HALTED:
             self._set_fault(f"robot_status {s.robot_status:#04x} (error or e-stop): stopped")
         if self._fault is not None or self._finished.is_set():
             return
@@ -689,7 +687,7 @@ class StreamMotionClient:
     def _advance(self, now: float) -> bool:
         """Steps the tracker once; True when this is the session's last command."""
         assert self._state is not None and self.limits is not None
-        lim = self._tcp_scaled_limits(self.limits.joints.scaled(self.config.limit_margin))
+        lim = self._tcp_scaled_limits()
         with self._lock:
             q_t, qd_ff, t_set = self._q_target, self._qdot_ff.copy(), self._target_time_s
         stale = now - t_set > self.config.command_timeout_s
@@ -720,24 +718,36 @@ class StreamMotionClient:
         timed_out = now - self._stop_started_s > self.config.stop_timeout_s
         return bool(np.all(np.abs(nxt.velocity) < at_rest_rad_s)) or timed_out
 
-    def _tcp_scaled_limits(self, lim: AxisLimits) -> AxisLimits:
-        """``lim`` with the joint velocity limits scaled so that the TCP cannot pass the cap
-        in any direction: the TCP speed is at most sum_i |J_v,i| |qdot_i|, so limits whose
-        weighted sum stays under the cap keep it there whatever the joints do (conservative).
-        Refreshed every TCP_SCALE_REFRESH_CYCLES statuses (the column norms change slowly with
-        the pose). Without it the tracker, bound by the jerk limit, overshoots a TCP-scaled
-        velocity target: the wire passed a 250 mm/s cell cap at 309 mm/s."""
-        assert self._state is not None
+    def _tcp_scaled_limits(self) -> AxisLimits:
+        """The controller's joint limits at ``limit_margin``, with the velocity limits scaled
+        so that the TCP cannot pass the cap in any direction: the TCP speed is at most
+        sum_i |J_v,i| |qdot_i|, so limits whose weighted sum stays under the cap keep it there
+        whatever the joints do (conservative). The scale is refreshed every
+        TCP_SCALE_REFRESH_CYCLES statuses (the column norms change slowly with the pose); the
+        limits are rebuilt only when it changes. Without it the tracker, bound by the jerk
+        limit, overshoots a TCP-scaled velocity target: the wire passed a 250 mm/s cell cap at
+        309 mm/s."""
+        assert self._state is not None and self.limits is not None
+        if self._lim_margin is None:
+            self._lim_margin = self.limits.joints.scaled(self.config.limit_margin)
+        lim = self._lim_margin
         if self._tcp_scale_cycles <= 0:
             J = self.chain.jacobian(self._state.position)[:3]
             bound = float(np.sqrt(np.add.reduce(J * J, axis=0)) @ lim.velocity)
-            self._tcp_scale = min(1.0, self._tcp_cap_m_s / bound) if bound > 0 else 1.0
+            scale = min(1.0, self._tcp_cap_m_s / bound) if bound > 0 else 1.0
+            if scale != self._tcp_scale or self._lim_tcp is None:
+                self._tcp_scale = scale
+                self._lim_tcp = (
+                    lim
+                    if scale >= 1.0
+                    else AxisLimits(lim.velocity * scale, lim.acceleration, lim.jerk)
+                )
             self._tcp_scale_cycles = TCP_SCALE_REFRESH_CYCLES
         self._tcp_scale_cycles -= 1
-        if self._tcp_scale >= 1.0:
-            return lim
-        self.stats.tcp_scaled_cycles += 1
-        return AxisLimits(lim.velocity * self._tcp_scale, lim.acceleration, lim.jerk)
+        if self._tcp_scale < 1.0:
+            self.stats.tcp_scaled_cycles += 1
+        assert self._lim_tcp is not None
+        return self._lim_tcp
 
     @property
     def _tcp_cap_m_s(self) -> float:
