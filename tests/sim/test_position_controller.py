@@ -184,3 +184,62 @@ def test_unknown_limit_stage_or_a_ringing_filter_is_refused() -> None:
         make(limit_stage="smooth")
     with pytest.raises(ValueError, match=r"needs response_time_s >= 0\.15"):
         make(response_time_s=0.1, limit_stage="saturate")
+
+
+def _saturating_step_numpy(f: ReferenceFilter, h: float) -> tuple[np.ndarray, ...]:
+    """The saturating stage's period as NumPy expressions (np.clip): the reference the
+    joint-by-joint float version must equal bit for bit."""
+    v_lim = f._v_lim
+    w = f.omega
+    q, qd, qdd0 = f.q, f.qd, f.qdd
+    qdd = w * w * (f.q_target - q) + 2.0 * w * (f.qd_target - qd)
+    dj = f.j_max * h
+    qdd = np.clip(np.clip(qdd, qdd0 - dj, qdd0 + dj), -f.a_max, f.a_max)
+    qd_new = np.clip(qd + qdd * h, -v_lim, v_lim)
+    q_new = np.clip(q + qd_new * h, f._lo, f._hi)
+    return q_new, qd_new, (qd_new - qd) / h
+
+
+def test_saturating_stage_is_its_numpy_expressions_to_the_last_bit() -> None:
+    """The saturating stage, written on Python floats, against the same period written with
+    NumPy's clip: the same bits on random states and targets where every clamp binds on some
+    joints (jerk, acceleration, velocity and the joint limits), and with a NaN target, which
+    must propagate as NumPy's clip propagates it."""
+    f, _ = make(response_time_s=0.15, limit_stage="saturate")
+    rng = np.random.default_rng(3)
+    dt = 0.008
+    binds = np.zeros(4, dtype=int)  # how often each clamp acted on some joint
+    for k in range(400):
+        f.q = np.clip(Q_HOME + rng.normal(scale=1.5, size=6), f._lo * 0.999, f._hi * 0.999)
+        f.qd = rng.normal(scale=0.6, size=6) * f.v_max
+        f.qdd = rng.normal(scale=0.6, size=6) * f.a_max
+        f.q_target = f.q + rng.normal(scale=10.0 ** rng.uniform(-4, 1), size=6)
+        f.qd_target = rng.normal(scale=0.5, size=6)
+        if k % 50 == 0:
+            f.q_target[rng.integers(6)] = np.nan
+        f._cycles_since_scale = 1  # keep the TCP scale (refreshed only on the first call)
+        f._velocity_limits()
+        f._cycles_since_scale = 2
+        want = _saturating_step_numpy(f, dt)
+        qdd_free = f.omega**2 * (f.q_target - f.q) + 2.0 * f.omega * (f.qd_target - f.qd)
+        binds += [
+            np.any(np.abs(qdd_free - f.qdd) > f.j_max * dt),
+            np.any(np.abs(want[2]) >= f.a_max * 0.999),
+            np.any(np.abs(want[1]) >= f._v_lim),
+            np.any((want[0] <= f._lo) | (want[0] >= f._hi)),
+        ]
+        f._advance_saturating(dt)
+        for got, exp in zip((f.q, f.qd, f.qdd), want, strict=True):
+            assert got.tobytes() == exp.tobytes()
+    assert np.all(binds > 10), binds  # every clamp exercised, not only the free filter
+    # Consecutive periods, where the stage reads the state it left as floats (no arrays in
+    # between), toward a far target that brings in the jerk, acceleration and velocity clamps.
+    f.q, f.qd, f.qdd = Q_HOME.copy(), np.zeros(6), np.zeros(6)
+    f.q_target, f.qd_target = Q_HOME + 0.8, np.zeros(6)
+    for _ in range(300):
+        f._cycles_since_scale = 2  # the scale of the first period, as above
+        want = _saturating_step_numpy(f, dt)
+        f._advance_saturating(dt)
+        for got, exp in zip((f.q, f.qd, f.qdd), want, strict=True):
+            assert got.tobytes() == exp.tobytes()
+        assert f.q_f is f.q and f.qd_f is f.qd and f.qdd_f is f.qdd  # the filter's state

@@ -391,7 +391,9 @@ class SimCell:
             self.physics_wall_s += clock() - t0
             self._steps += self.n_substeps
             if d.ncon:
-                pen = -float(d.contact.dist[: d.ncon].min())
+                # (d.contact holds the ncon active contacts; min over Python floats: a
+                # fraction of the cost of NumPy's reduction on a dozen values, the same value.)
+                pen = -min(d.contact.dist.tolist())
                 if pen > self.max_penetration_m:
                     self.max_penetration_m = pen
             self.ft._sample()

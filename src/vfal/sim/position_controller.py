@@ -172,6 +172,13 @@ class ReferenceFilter:
         self._cycles_since_scale = 0
         self._v_lim_scale = math.nan  # the scale that _v_lim and Ruckig's max_velocity are for
         self._v_lim = self._neg_v_lim = self.v_max
+        # The same limits as Python floats, for the saturating stage's joint-by-joint clamps.
+        self._v_lim_list: list[float] = self._v_lim.tolist()
+        self._neg_v_lim_list: list[float] = self._v_lim_list
+        self._a_max_list: list[float] = self.a_max.tolist()
+        self._lo_list: list[float] = np.asarray(self._lo, float).tolist()
+        self._hi_list: list[float] = np.asarray(self._hi, float).tolist()
+        self._dj_h, self._dj_list = math.nan, self.j_max.tolist()  # j_max h at _dj_h
         self._otg = Ruckig(self.n, control_period_s)
         self._inp = InputParameter(self.n)
         self._out = OutputParameter(self.n)
@@ -185,31 +192,59 @@ class ReferenceFilter:
         self._otg_q: FloatArray | None = None
         self._qd: FloatArray | None = None  # None: in Ruckig's input (the qd property)
         self._qdd: FloatArray | None = None
+        # The saturating stage's state as Python floats (q, qd, qdd), valid while self.q is
+        # _sat_q: the next period reads them without converting its own arrays back (qd and
+        # qdd are then built only when read, the qd property).
+        self._sat_q: FloatArray | None = None
+        self._sat_state: tuple[list[float], list[float], list[float]] = ([], [], [])
         self.reset(q0)
 
     @property
     def qd(self) -> FloatArray:
         """The reference's joint velocity (6,) [rad/s]."""
         if self._qd is None:  # left in Ruckig's input since its last output (see _otg_step)
-            self._qd = np.array(self._inp.current_velocity)
+            self._qd = np.array(
+                self._sat_state[1] if self._saturate else self._inp.current_velocity
+            )
         return self._qd
 
     @qd.setter
     def qd(self, value: FloatArray) -> None:
         self._qd = value
-        self._otg_q = None
+        self._otg_q = self._sat_q = None
 
     @property
     def qdd(self) -> FloatArray:
         """The reference's joint acceleration (6,) [rad/s^2]."""
         if self._qdd is None:  # as qd
-            self._qdd = np.array(self._inp.current_acceleration)
+            self._qdd = np.array(
+                self._sat_state[2] if self._saturate else self._inp.current_acceleration
+            )
         return self._qdd
 
     @qdd.setter
     def qdd(self, value: FloatArray) -> None:
         self._qdd = value
-        self._otg_q = None
+        self._otg_q = self._sat_q = None
+
+    @property
+    def qd_f(self) -> FloatArray:
+        """The stock filter's joint velocity (6,) [rad/s]; under ``saturate`` the reference's."""
+        return self.qd if self._saturate else self._qd_f
+
+    @qd_f.setter
+    def qd_f(self, value: FloatArray) -> None:
+        self._qd_f = value
+
+    @property
+    def qdd_f(self) -> FloatArray:
+        """The stock filter's joint acceleration (6,) [rad/s^2]; under ``saturate`` the
+        reference's."""
+        return self.qdd if self._saturate else self._qdd_f
+
+    @qdd_f.setter
+    def qdd_f(self, value: FloatArray) -> None:
+        self._qdd_f = value
 
     def reset(self, q0: FloatArray) -> None:
         self._cycles_since_scale = 0
@@ -314,7 +349,8 @@ class ReferenceFilter:
             self._v_lim_scale = self._scale
             self._v_lim = self.v_max * self._scale
             self._neg_v_lim = -self._v_lim
-            self._inp.max_velocity = self._v_lim.tolist()
+            self._v_lim_list, self._neg_v_lim_list = self._v_lim.tolist(), self._neg_v_lim.tolist()
+            self._inp.max_velocity = self._v_lim_list
         return self._v_lim
 
     def _advance_saturating(self, h: float) -> None:
@@ -323,18 +359,66 @@ class ReferenceFilter:
         +-j_max h, then its acceleration to +-a_max, its velocity to the scaled velocity limits
         and its position to the joint limits. The recorded acceleration is the one executed
         (the velocity change over the period), so a velocity clamp shows as an acceleration
-        change. The filter's state is the reference's (``q_f`` is ``q``)."""
+        change. The filter's state is the reference's (``q_f`` is ``q``).
+
+        Written joint by joint on Python floats: the same IEEE operations, in the same order, as
+        the NumPy expressions in the comments (each clamp as NumPy's clip evaluates it, NaN
+        included: ``max`` keeps ``x`` unless ``x <= lo``, then ``min`` keeps it unless it is
+        ``>= hi``), at half the cost of their seventeen ufunc calls on 6-vectors; checked
+        against those expressions in tests/sim/test_position_controller.py."""
         w = self.omega
-        v_lim = self._velocity_limits()
-        q, qd, qdd0 = self.q, self.qd, self.qdd
-        qdd = w * w * (self.q_target - q) + 2.0 * w * (self.qd_target - qd)
-        dj = self.j_max * h
-        qdd = _clip(_clip(qdd, qdd0 - dj, qdd0 + dj), self._neg_a_max, self.a_max)
-        qd_new = _clip(qd + qdd * h, self._neg_v_lim, v_lim)
-        q_new = _clip(q + qd_new * h, self._lo, self._hi)
-        qdd_done = (qd_new - qd) / h
-        self.q, self.qd, self.qdd = q_new, qd_new, qdd_done
-        self.q_f, self.qd_f, self.qdd_f = q_new, qd_new, qdd_done
+        self._velocity_limits()
+        v_hi, v_lo = self._v_lim_list, self._neg_v_lim_list
+        if self._dj_h != h:
+            self._dj_h, self._dj_list = h, (self.j_max * h).tolist()
+        ww, w2 = w * w, 2.0 * w
+        a_hi, q_lo, q_hi = self._a_max_list, self._lo_list, self._hi_list
+        if self.q is self._sat_q:  # the state this stage left (not reset or set since)
+            q_l, qd_l, qdd_l = self._sat_state
+        else:
+            q_l, qd_l, qdd_l = self.q.tolist(), self.qd.tolist(), self.qdd.tolist()
+        q_new: list[float] = []
+        qd_new: list[float] = []
+        qdd_done: list[float] = []
+        for q, qd, qdd0, q_t, qd_t, dj, a_max, v_min, v_max, lo, hi in zip(
+            q_l,
+            qd_l,
+            qdd_l,
+            self.q_target.tolist(),
+            self.qd_target.tolist(),
+            self._dj_list,
+            a_hi,
+            v_lo,
+            v_hi,
+            q_lo,
+            q_hi,
+            strict=True,
+        ):
+            # qdd = w^2 (q_target - q) + 2 w (qd_target - qd)
+            a = ww * (q_t - q) + w2 * (qd_t - qd)
+            # clip(clip(qdd, qdd0 - dj, qdd0 + dj), -a_max, a_max)
+            b = qdd0 - dj
+            a = b if a <= b else a
+            b = qdd0 + dj
+            a = b if a >= b else a
+            b = -a_max
+            a = b if a <= b else a
+            a = a_max if a >= a_max else a
+            # qd_new = clip(qd + qdd h, -v_lim, v_lim)
+            v = qd + a * h
+            v = v_min if v <= v_min else v
+            v = v_max if v >= v_max else v
+            # q_new = clip(q + qd_new h, lo, hi)
+            x = q + v * h
+            x = lo if x <= lo else x
+            x = hi if x >= hi else x
+            q_new.append(x)
+            qd_new.append(v)
+            qdd_done.append((v - qd) / h)  # (qd_new - qd) / h
+        # q as an array now (the servo command reads it every period); qd and qdd on demand.
+        self.q = self.q_f = self._sat_q = np.array(q_new)
+        self._sat_state = (q_new, qd_new, qdd_done)
+        self._qd = self._qdd = None
 
     def _otg_step(self, h: float, q_f: list[float]) -> None:
         """One Ruckig step from the reference toward the filter's state (``q_f``: its position
