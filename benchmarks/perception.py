@@ -32,8 +32,8 @@ import numpy as np
 
 from vfal.perception.cad_estimator import CadPoseEstimator
 from vfal.perception.calibration import pose_errors
-from vfal.perception.sim_model import cad_model_from_body
 from vfal.perception.vision_errors import fit_error_process
+from vfal.runtime.sim_perception import sim_base_cad_model
 from vfal.scenario import load_scenario
 from vfal.scenario.schema import OcclusionEvent
 from vfal.sim.camera import SimCamera
@@ -52,7 +52,7 @@ def _truth(cell: SimCell, cam: SimCamera) -> Pose:
 def run(scenario: str, width: int, height: int, frames: int) -> dict[str, Any]:
     cell = SimCell(load_scenario(scenario), seed=0)
     cam = SimCamera(cell, width, height)
-    est = CadPoseEstimator(cad_model_from_body(cell.model))
+    est = CadPoseEstimator(sim_base_cad_model(cell.model))
     errs, steps, cpu_steps, axis_err, false_losses = [], [], [], [], 0
     reasons: Counter[str] = Counter()
     for k in range(frames + 1):
@@ -81,7 +81,7 @@ def run(scenario: str, width: int, height: int, frames: int) -> dict[str, Any]:
     )
     cell = SimCell(scn, seed=0)
     cam = SimCamera(cell, width, height)
-    est = CadPoseEstimator(cad_model_from_body(cell.model))
+    est = CadPoseEstimator(sim_base_cad_model(cell.model))
     detect = 0
     for _ in range(40):
         cell.sleep_until(cell.now_s() + FRAME_S)

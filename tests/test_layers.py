@@ -27,10 +27,9 @@ LAYERS = {
     "experiments": 4,
     "cli": 5,
 }
-# Where MuJoCo may be imported: the simulator, and the one perception module that reads the
-# simulated base's geometry from its model (moving it into sim would make sim import
-# perception's CAD model, an arrow up).
-MUJOCO_ALLOWED = {"sim", "perception/sim_model.py"}
+# Where MuJoCo may be imported: the simulator alone (the simulated base's geometry reaches
+# perception as plain data, vfal.sim.base_geometry, composed in vfal.runtime.sim_perception).
+MUJOCO_ALLOWED = {"sim"}
 
 
 def _imports() -> list[tuple[str, str, str]]:
@@ -72,6 +71,13 @@ def test_only_the_simulator_imports_mujoco() -> None:
         for f, pkg, m in _imports()
         if m.split(".")[0] == "mujoco" and pkg not in MUJOCO_ALLOWED and f not in MUJOCO_ALLOWED
     }
+    assert users == set()
+
+
+def test_perception_knows_no_simulator() -> None:
+    """Perception serves the real camera as it serves the simulated one: it imports neither
+    the simulator nor MuJoCo (the simulated cell's side lives in runtime)."""
+    users = {f for f, pkg, m in _imports() if pkg == "perception" and _target(m) == "sim"}
     assert users == set()
 
 

@@ -438,7 +438,7 @@ def robot_cmd(
 def _register_subcommands() -> None:
     from vfal.drivers.camera.cli import record_cmd
     from vfal.drivers.cli import fake_controller
-    from vfal.perception.cli import calibrate_cmd
+    from vfal.runtime.calibrate_cli import calibrate_cmd
 
     app.command("fake-controller")(fake_controller)
     app.command("calibrate")(calibrate_cmd)

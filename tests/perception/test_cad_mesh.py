@@ -98,11 +98,11 @@ def test_registration_on_a_mesh_gives_the_box_models_pose(tmp_path: Path) -> Non
 
 def test_the_shipped_base_mesh_is_the_simulated_bases_boxes() -> None:
     """src/vfal/data/base.stl is scripts/write_base_mesh.py's output for the simulator's base."""
-    from vfal.perception.sim_model import cad_model_from_body
+    from vfal.runtime.sim_perception import sim_base_cad_model
     from vfal.scenario import load_scenario
     from vfal.sim.cell import SimCell
 
-    cad = cad_model_from_body(SimCell(load_scenario("1d"), seed=0).model)
+    cad = sim_base_cad_model(SimCell(load_scenario("1d"), seed=0).model)
     V, F = box_triangles(cad.boxes)
     mesh = load_cad_mesh(BASE_STL, cad.T_object_hole)
     # STL stores float32 corners: 1e-7 m is float32 rounding at 0.1 m.
@@ -118,13 +118,13 @@ def test_the_shipped_base_mesh_is_the_simulated_bases_boxes() -> None:
 @pytest.mark.render
 def test_tracking_the_rendered_base_with_its_mesh_matches_the_box_model() -> None:
     """Frames of the moving 1D base: both models track it, with the same poses."""
-    from vfal.perception.sim_model import cad_model_from_body
+    from vfal.runtime.sim_perception import sim_base_cad_model
     from vfal.scenario import load_scenario
     from vfal.sim.cell import SimCell
 
     cell = SimCell(load_scenario("1d"), seed=1)
     cam = cell.camera()
-    box = cad_model_from_body(cell.model)
+    box = sim_base_cad_model(cell.model)
     mesh = load_cad_mesh(BASE_STL, box.T_object_hole)
     est_box, est_mesh = CadPoseEstimator(box), CadPoseEstimator(mesh)
     dps, angs = [], []

@@ -5,7 +5,7 @@ import pytest
 
 from vfal.perception.cad_estimator import CadPoseEstimator
 from vfal.perception.estimator import to_observation
-from vfal.perception.sim_model import cad_model_from_body
+from vfal.runtime.sim_perception import sim_base_cad_model
 from vfal.scenario import load_scenario
 from vfal.scenario.schema import OcclusionEvent
 from vfal.sim.cell import SimCell
@@ -30,7 +30,7 @@ def _errors(T: Pose, T_true: Pose) -> tuple[float, float]:
 def test_tracks_the_moving_1d_base_and_gives_the_hole_pose() -> None:
     cell = SimCell(load_scenario("1d"), seed=1)
     cam = cell.camera()
-    cad = cad_model_from_body(cell.model)
+    cad = sim_base_cad_model(cell.model)
     est = CadPoseEstimator(cad)
     errs, lost = [], 0
     y0 = cell.hole_pose().position_m[1]
@@ -61,7 +61,7 @@ def test_occlusion_is_flagged_within_two_frames_and_tracking_recovers() -> None:
     )
     cell = SimCell(scn, seed=2)
     cam = cell.camera()
-    est = CadPoseEstimator(cad_model_from_body(cell.model))
+    est = CadPoseEstimator(sim_base_cad_model(cell.model))
     first_lost, recovered = None, None
     for k in range(30):
         cell.sleep_until(cell.now_s() + FRAME_S)

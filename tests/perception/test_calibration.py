@@ -71,7 +71,7 @@ def test_edge_fitted_corners_are_unbiased_on_an_exactly_rendered_tag() -> None:
 
 
 def _synthetic_views(rng: np.random.Generator, n: int) -> list[Pose]:
-    # Like vfal.perception.sim_calibration.calibration_poses: +-60 mm and +-15 deg about a
+    # Like vfal.runtime.sim_calibration.calibration_poses: +-60 mm and +-15 deg about a
     # start pose whose tag faces the camera.
     T_ct0 = Pose.from_position_rotvec([0.0, 0.0, 0.48], [np.pi, 0.0, 0.0])
     T_bt0 = T_BASE_CAMERA @ T_ct0 @ T_TOOL_TAG.inverse()
@@ -146,7 +146,7 @@ def test_too_few_views_bad_K_and_no_tag_are_errors_not_crashes() -> None:
 @pytest.mark.render
 @pytest.mark.slow
 def test_calibration_from_15_rendered_views() -> None:
-    from vfal.perception.sim_calibration import calibrate_sim
+    from vfal.runtime.sim_calibration import calibrate_sim
     from vfal.scenario import load_scenario
 
     cal, T_true = calibrate_sim(load_scenario("fixed"), views=15)

@@ -31,7 +31,7 @@ K = np.array([[866.0, 0.0, 639.5], [0.0, 866.0, 479.5], [0.0, 0.0, 1.0]])
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pose]:
-    from vfal.perception.sim_calibration import record_sim_calibration
+    from vfal.runtime.sim_calibration import record_sim_calibration
     from vfal.scenario import load_scenario
 
     out = tmp_path_factory.mktemp("calib") / "rec"

@@ -1,7 +1,8 @@
 """Perception: CAD-based RGB-D pose estimation and tracking, occlusion, and calibration.
 
-Pure modules (NumPy, OpenCV, small_gicp); only :mod:`vfal.perception.sim_model` and the
-simulator-side helpers of the CLI import MuJoCo.
+Pure modules (NumPy, OpenCV, small_gicp): none imports MuJoCo or the simulator. The simulated
+cell's side (the base's CAD model from its MuJoCo body, calibration in the simulated cell) is
+:mod:`vfal.runtime.sim_perception` and :mod:`vfal.runtime.sim_calibration`.
 """
 
 from vfal.perception.cad_estimator import CadEstimatorConfig, CadPoseEstimator

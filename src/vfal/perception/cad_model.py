@@ -1,12 +1,12 @@
 """The CAD model of a rigid object as oriented boxes, and the surface points registration uses.
 
 The model is made from the object's geometry (for the simulated base: the boxes of its MuJoCo
-body, see :mod:`vfal.perception.sim_model`), never from images. Surface points are sampled on a
-grid on every box face; faces that touch or lie inside another box are dropped, so only the
-object's outer skin remains. :meth:`CadModel.visible_points` keeps the points a camera at a given
-position can see (front-facing and not hidden by another box), which is what a depth camera
-measures: registering against hidden surfaces (the panel's underside 2 mm below its top) would
-pull the estimate.
+body, :func:`cad_model_of_boxes` of :func:`vfal.sim.base_geometry.body_boxes`), never from
+images. Surface points are sampled on a grid on every box face; faces that touch or lie inside
+another box are dropped, so only the object's outer skin remains.
+:meth:`CadModel.visible_points` keeps the points a camera at a given position can see (front-
+facing and not hidden by another box), which is what a depth camera measures: registering
+against hidden surfaces (the panel's underside 2 mm below its top) would pull the estimate.
 """
 
 from __future__ import annotations
@@ -283,3 +283,26 @@ def quarter_turn_symmetries(points_m: FloatArray, spacing_m: float) -> tuple[Flo
     candidates = [Rotation.from_euler("z", 90.0 * k, degrees=True).as_matrix() for k in range(4)]
     keep = symmetries_of(points_m, candidates, tol_m=spacing_m)
     return tuple(candidates[i] for i in keep)
+
+
+def cad_model_of_boxes(
+    half_sizes_m: tuple[FloatArray, ...] | list[FloatArray],
+    T_object_boxes: tuple[Pose, ...] | list[Pose],
+    T_object_hole: Pose,
+    spacing_m: float = 0.002,
+) -> CadModel:
+    """The CAD model of an object made of boxes (half extents (3,) [m] and poses in the object
+    frame), with its hole frame, and the quarter turns about its z that map it onto itself (a
+    square base is only defined up to them)."""
+    if len(half_sizes_m) != len(T_object_boxes):
+        raise ValueError(
+            f"{len(half_sizes_m)} box sizes for {len(T_object_boxes)} box poses: one of each "
+            "per box"
+        )
+    boxes = tuple(
+        CadBox(np.asarray(s, dtype=np.float64).copy(), T)
+        for s, T in zip(half_sizes_m, T_object_boxes, strict=True)
+    )
+    cad = CadModel(boxes, T_object_hole, spacing_m)
+    symmetries = quarter_turn_symmetries(cad.points_m, spacing_m)
+    return CadModel(boxes, T_object_hole, spacing_m, symmetries)

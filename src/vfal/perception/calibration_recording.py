@@ -60,7 +60,7 @@ MIN_AXIS_SPREAD_DEG = 5.0
 """Hand-eye needs two motions whose rotation axes differ (Tsai and Lenz): the largest angle
 between any two motions' axes must exceed this [deg], else the rotation about the common axis
 and the translation along it are not determined (the calibration poses of
-:func:`vfal.perception.sim_calibration.calibration_poses` spread theirs over tens of degrees)."""
+:func:`vfal.runtime.sim_calibration.calibration_poses` spread theirs over tens of degrees)."""
 
 
 @dataclass(frozen=True)

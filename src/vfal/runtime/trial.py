@@ -177,9 +177,9 @@ def make_vision(cell: SimCell, estimator: str, frames: TappedCamera | None = Non
         return RenderingVision(fast, frames, scn.camera.rate_hz)
     if estimator == "cad":
         from vfal.perception import CadEstimatorConfig, CadPoseEstimator
-        from vfal.perception.sim_model import cad_model_from_body
+        from vfal.runtime.sim_perception import sim_base_cad_model
 
-        model = cad_model_from_body(cell.model)
+        model = sim_base_cad_model(cell.model)
         cam = cell.camera()
         T_base_camera = cam.T_world_camera() if dT is None else cam.T_world_camera() @ dT
         return CadVision(

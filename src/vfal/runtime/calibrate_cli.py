@@ -1,4 +1,5 @@
-"""``vfal calibrate``: camera-to-robot calibration with the AprilTag in the simulated cell.
+"""``vfal calibrate``: camera-to-robot calibration with the AprilTag, in the simulated cell
+(:mod:`vfal.runtime.sim_calibration`) or from recorded frames and robot poses.
 
 Example:
     vfal calibrate --scenario fixed --json --out calibration.json
@@ -39,7 +40,7 @@ def calibrate_cmd(
         _calibrate_recording(from_dir, out, as_json)
         return
     from vfal.perception.calibration import CalibrationError, pose_errors, write_calibration
-    from vfal.perception.sim_calibration import calibrate_sim
+    from vfal.runtime.sim_calibration import calibrate_sim
     from vfal.scenario import ScenarioError, load_scenario
 
     try:
