@@ -66,9 +66,9 @@ import numpy as np
 
 from vfal.control import Stage, TargetObservation, VFALController, method_config
 from vfal.control.lml import CONTROL, LinearForceModel
-from vfal.control.so3 import exp_so3
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
+from vfal.spatial.so3 import exp_so3
 
 DT = 0.008
 R_DOWN = exp_so3(np.array([math.pi, 0.0, 0.0]))

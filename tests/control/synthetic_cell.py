@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vfal.control import ControlCommand, Stage, TargetObservation, VFALController
-from vfal.control.so3 import exp_so3
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
+from vfal.spatial.so3 import exp_so3
 
 R_DOWN = exp_so3(np.array([math.pi, 0.0, 0.0]))
 

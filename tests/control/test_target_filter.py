@@ -10,8 +10,8 @@ from scipy.linalg import solve_discrete_are
 
 from vfal.control import ObservationOutcome, TargetFilter, TargetObservation
 from vfal.control.config import TargetFilterConfig
-from vfal.control.so3 import exp3, exp_so3, mat_mul
 from vfal.spatial import Pose
+from vfal.spatial.so3 import exp3, exp_so3, mat_mul
 
 DT = 0.008
 VISION_PERIOD = 0.05

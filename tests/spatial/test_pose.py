@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from vfal.spatial import Pose, cross3, integrate_twist, pose_error
-from vfal.spatial.pose import rotation_log
+from vfal.spatial.so3 import rotation_log
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 # Angles across the closed-form branches, including near 0 and near pi (the degenerate ends).

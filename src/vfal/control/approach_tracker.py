@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfal.control.config import TrackerConfig
-from vfal.control.so3 import exp_so3, log_so3
+from vfal.spatial.so3 import exp_so3, log_so3
 
 FloatArray = NDArray[np.float64]
 

@@ -29,7 +29,7 @@ continues where it left off and reports FAULT_CLEARED. Mis-shaped inputs raise V
 
 Speed: the contact stage runs every 8 ms, and on this 6 x 19 problem each NumPy call costs more
 than the arithmetic it does, so the cycle works on Python floats (3-vectors, rotations as nine
-row-major entries, :mod:`vfal.control.so3`) and calls NumPy only for the 19-dimensional model
+row-major entries, :mod:`vfal.spatial.so3`) and calls NumPy only for the 19-dimensional model
 update, the solve and the output arrays; the held state between cycles (last command, task frame,
 learning anchor, low-passed twist) is floats too. The output objects skip the frozen
 dataclasses' per-field setattr and checks (:func:`vfal.spatial.pose.pose_from_arrays`,
@@ -51,21 +51,6 @@ from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocit
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
 from vfal.control.lateral_relief import lateral_relief_velocity
 from vfal.control.lml import LinearForceModel
-from vfal.control.so3 import (
-    Mat3,
-    Quat,
-    Vec3,
-    exp3,
-    log3,
-    mat_mul,
-    mat_t_vec,
-    mat_to_quat,
-    quat_exp,
-    quat_log,
-    quat_mul,
-    quat_mul_conj,
-    quat_to_mat,
-)
 from vfal.control.stages import Event, Stage, StageInputs, StageMachine
 from vfal.control.target_filter import (
     ObservationOutcome,
@@ -82,6 +67,21 @@ from vfal.control.vision_regularised import (
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
 from vfal.spatial.pose import pose_from_arrays
+from vfal.spatial.so3 import (
+    Mat3,
+    Quat,
+    Vec3,
+    exp3,
+    log3,
+    mat_mul,
+    mat_t_vec,
+    mat_to_quat,
+    quat_exp,
+    quat_log,
+    quat_mul,
+    quat_mul_conj,
+    quat_to_mat,
+)
 
 FloatArray = NDArray[np.float64]
 

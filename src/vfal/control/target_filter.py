@@ -40,8 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfal.control.config import TargetFilterConfig
-from vfal.control.so3 import Mat3, Vec3, exp3, log3, mat_mul, mat_mul_tn, mat_vec
 from vfal.spatial import Pose
+from vfal.spatial.so3 import Mat3, Vec3, exp3, log3, mat_mul, mat_mul_tn, mat_vec
 
 FloatArray = NDArray[np.float64]
 

@@ -38,12 +38,12 @@ from numpy.typing import NDArray
 
 from vfal.control import TargetObservation
 from vfal.control.config import InsertionConfig
-from vfal.control.so3 import exp3
 from vfal.interfaces import ToolState
 from vfal.safety import SafetyLayer, SafetyState
 from vfal.scenario import Scenario, load_scenario
 from vfal.spatial import Pose, Wrench, average_wrench
-from vfal.spatial.pose import pose_from_arrays, rotation_log
+from vfal.spatial.pose import pose_from_arrays
+from vfal.spatial.so3 import exp3, rotation_log
 
 FloatArray = NDArray[np.float64]
 ENV_ID = "vfal/MovableHoleInsertion-v0"

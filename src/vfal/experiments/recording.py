@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from vfal.interfaces import RGBDFrame
     from vfal.runtime.loop import Cycle
     from vfal.sim.cell import SimCell
-    from vfal.spatial import Pose, Wrench
+    from vfal.spatial import Wrench
 
 STAGE_NAMES = tuple(s.value for s in Stage)
 _NAN3 = np.full(3, np.nan)
@@ -40,11 +40,6 @@ _NAN6 = np.full(6, np.nan)
 # uint16 holds the camera's 5 m range (vfal.sim.camera.FAR_M).
 DEPTH_MM_PER_M = 1000.0
 DEPTH_MM_MAX = np.iinfo(np.uint16).max
-
-
-def _quat(T: Pose) -> NDArray[np.float64]:
-    q: NDArray[np.float64] = T.quat_wxyz()
-    return q
 
 
 class TrialRecorder:
@@ -107,16 +102,16 @@ class TrialRecorder:
         for obs in cycle.observations:
             if not obs.lost and (self._est is None or obs.capture_time_s >= self._est[0]):
                 T = obs.T_base_hole
-                self._est = (obs.capture_time_s, T.position_m.copy(), _quat(T))
+                self._est = (obs.capture_time_s, T.position_m.copy(), T.quat_wxyz())
         tool = cell.robot.tool_state().T_base_tool
         hole = cell.hole_pose()
         self._put("time_s", cycle.time_s)
         self._put("late_s", cycle.late_s)
         self._put("stage", STAGE_NAMES.index(cmd.stage.value))
         self._put("tool_pos_m", tool.position_m.copy())
-        self._put("tool_quat_wxyz", _quat(tool))
+        self._put("tool_quat_wxyz", tool.quat_wxyz())
         self._put("cmd_pos_m", cmd.T_base_tool_target.position_m.copy())
-        self._put("cmd_quat_wxyz", _quat(cmd.T_base_tool_target))
+        self._put("cmd_quat_wxyz", cmd.T_base_tool_target.quat_wxyz())
         self._put("cmd_twist", np.asarray(cmd.twist_base_tool_terminal, float).copy())
         self._put("wrench_raw", raw)
         self._put("n_raw_samples", n_raw)
@@ -131,7 +126,7 @@ class TrialRecorder:
             self._put("est_age_s", cycle.time_s - self._est[0])
         self._put("tracking_age_s", cmd.info.tracking_age_s)
         self._put("hole_pos_m", hole.position_m.copy())
-        self._put("hole_quat_wxyz", _quat(hole))
+        self._put("hole_quat_wxyz", hole.quat_wxyz())
         self._put("fins_through", cell.pushnut.state.through.copy())
         self._put("fin_peaks", cmd.info.fin_peaks)
 

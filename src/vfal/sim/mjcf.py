@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from vfal.kinematics.chain import ArmSpec
 from vfal.scenario import Scenario
 from vfal.spatial import Pose
+from vfal.spatial.so3 import mat_to_quat, quat_exp, quat_mul
 
 MM = 1e-3
 # Collision filtering (MuJoCo collides a pair if contype1 & conaffinity2 or contype2 &
@@ -63,8 +63,7 @@ def _f(v: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
 
 
 def _quat(R: NDArray[np.float64]) -> str:
-    q = Rotation.from_matrix(R).as_quat(scalar_first=True)
-    return _f(q)
+    return _f(mat_to_quat(R.ravel().tolist()))
 
 
 @dataclass(frozen=True)
@@ -292,9 +291,8 @@ def _panel_xml(scn: Scenario, geo: CellGeometry) -> str:
             L = c * math.sqrt(2)
             fr, fz = r_h + c / 2, -c / 2
             cr, cz = fr + d / 2 / math.sqrt(2), fz - d / 2 / math.sqrt(2)
-            Rz = Rotation.from_euler("z", a)
-            Ry = Rotation.from_euler("y", -math.pi / 4)  # box x axis along the face normal
-            q = (Rz * Ry).as_quat(scalar_first=True)
+            # About z by a, then about y by -pi/4 (box x axis along the face normal).
+            q = quat_mul(quat_exp(0.0, 0.0, a), quat_exp(0.0, -math.pi / 4, 0.0))
             half_tan_c = (r_h + c + w_in) * math.tan(math.pi / n)
             parts.append(
                 f'<geom type="box" size="{d / 2:.6g} {half_tan_c:.6g} {L / 2:.6g}" '

@@ -2,7 +2,8 @@
 
 Units: metres and radians everywhere in the project's core; FANUC's mm/deg appear only at the
 driver boundary. Rotations are held as 3x3 matrices (cheap to compose in the 125 Hz loop);
-conversions go through :class:`scipy.spatial.transform.Rotation`.
+the rotation maths lives in :mod:`vfal.spatial.so3`, whose docstring says why the conversions
+here still go through :class:`scipy.spatial.transform.Rotation`.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
+
+from vfal.spatial.so3 import rotation_log_floats
 
 FloatArray = NDArray[np.float64]
 _F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
@@ -139,36 +142,6 @@ def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
-def rotation_log(R: FloatArray) -> FloatArray:
-    """Rotation vector (3,) [rad] of a rotation matrix.
-
-    Closed form (angle from the trace, axis from the skew part) for the common case; scipy's
-    robust conversion near pi, where the skew part vanishes. Written out because scipy's
-    ``Rotation.from_matrix`` costs ~100 us per call, too slow for IK inside the control loop.
-    """
-    return np.array(_rotation_log_floats(R))
-
-
-def _rotation_log_floats(R: FloatArray) -> tuple[float, float, float]:
-    """:func:`rotation_log` as three Python floats (the same numbers)."""
-    # One conversion to Python floats: indexing a NumPy matrix nine times costs more than the
-    # arithmetic (the same IEEE operations either way, so the result is unchanged).
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = np.asarray(R, dtype=np.float64).ravel().tolist()
-    cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
-    cos_t = min(1.0, max(-1.0, cos_t))
-    w0, w1, w2 = r21 - r12, r02 - r20, r10 - r01
-    if cos_t > 0.99999:
-        # theta < 4.5e-3 rad: theta / sin(theta) = 1 + theta^2 / 6 to 1e-11.
-        k = 0.5 * (1.0 + (1.0 - cos_t) / 3.0)
-        return k * w0, k * w1, k * w2
-    if cos_t > -0.999:
-        theta = math.acos(cos_t)
-        k = 0.5 * theta / math.sin(theta)
-        return k * w0, k * w1, k * w2
-    v0, v1, v2 = Rotation.from_matrix(R).as_rotvec().tolist()
-    return v0, v1, v2
-
-
 def pose_error(T_a_target: Pose, T_a_current: Pose) -> FloatArray:
     """6-vector [dp (3) m, dtheta (3) rad] taking ``current`` to ``target``, both in frame a.
 
@@ -179,7 +152,7 @@ def pose_error(T_a_target: Pose, T_a_current: Pose) -> FloatArray:
     # (ndarray.dot: the same BLAS product as matmul's, with less dispatch).
     t0, t1, t2 = T_a_target.position_m.tolist()
     c0, c1, c2 = T_a_current.position_m.tolist()
-    w0, w1, w2 = _rotation_log_floats(T_a_target.rotation.dot(T_a_current.rotation.T))
+    w0, w1, w2 = rotation_log_floats(T_a_target.rotation.dot(T_a_current.rotation.T))
     return np.array([t0 - c0, t1 - c1, t2 - c2, w0, w1, w2])
 
 

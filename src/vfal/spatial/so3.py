@@ -1,4 +1,4 @@
-"""Rotation maps and products for the 125 Hz hot path, in plain Python floats.
+"""The project's rotation maths: SO(3) maps and products, quaternions, in plain Python floats.
 
 ``scipy.spatial.transform.Rotation`` costs ~10-20 us per construction and every small NumPy call
 ~1-3 us, which would dominate the control step; on 3-vectors and 3x3 matrices plain floats are
@@ -6,7 +6,26 @@ cheaper than any array call. A rotation matrix here is a ``Mat3``: its nine entr
 ``(r00, r01, r02, r10, ..., r22)``; chains of rotations use unit quaternions ``Quat`` (a product
 is half the arithmetic of a 3x3 one, exp and log a quarter). :func:`exp_so3` and :func:`log_so3`
 are the array forms of the same maps, for callers that hold arrays. Tested against scipy in
-tests/control/test_so3.py.
+tests/spatial/test_so3.py.
+
+Who uses what, and why two forms of some maps remain (each result is reproduced bit for bit by
+the trials, so a caller keeps the arithmetic it was written with):
+
+* The controller (``vfal.control``: controller, target filter, approach tracker) and the
+  environment's per-step reference: :func:`exp3`, :func:`log3`, the products and the
+  quaternion maps here.
+* The simulator's model text (``vfal.sim.mjcf``): :func:`mat_to_quat` for the tool mount and
+  :func:`quat_exp` / :func:`quat_mul` for the chamfer boxes. Printed to nine significant digits
+  they give the same MJCF text as scipy's ``Rotation`` did for every built-in scenario and every
+  allowed ``hole.ring_segments``, so the simulated cell is unchanged.
+* Inverse kinematics and the environment's step (``pose_error``, ``rotation_log``): the
+  acos-based log :func:`rotation_log`, with scipy near pi. It differs from :func:`log3`
+  (atan2-based) in the last bits, which would change the IK iterates and so every trial.
+* :class:`vfal.spatial.Pose`'s conversions (``quat_wxyz``, ``rotvec_rad``,
+  ``from_position_quat_wxyz``, ``from_position_rotvec``) and ``integrate_twist`` keep scipy's
+  ``Rotation``: :func:`mat_to_quat` agrees with it to ~1 ulp but not bit for bit (about 85% of
+  random rotations differ in the last bit), and those results reach recordings, the drivers'
+  poses and the simulated trajectories.
 """
 
 from __future__ import annotations
@@ -16,6 +35,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 FloatArray = NDArray[np.float64]
 Mat3 = tuple[float, ...]
@@ -257,3 +277,33 @@ def exp_so3(rotvec_rad: FloatArray) -> FloatArray:
 def log_so3(R: FloatArray) -> FloatArray:
     """Rotation vector (3,) [rad], angle in [0, pi], of a rotation matrix (3, 3)."""
     return np.array(log3(R.ravel().tolist()))
+
+
+def rotation_log(R: FloatArray) -> FloatArray:
+    """Rotation vector (3,) [rad] of a rotation matrix.
+
+    Closed form (angle from the trace, axis from the skew part) for the common case; scipy's
+    robust conversion near pi, where the skew part vanishes. Written out because scipy's
+    ``Rotation.from_matrix`` costs ~100 us per call, too slow for IK inside the control loop.
+    """
+    return np.array(rotation_log_floats(R))
+
+
+def rotation_log_floats(R: FloatArray) -> tuple[float, float, float]:
+    """:func:`rotation_log` as three Python floats (the same numbers)."""
+    # One conversion to Python floats: indexing a NumPy matrix nine times costs more than the
+    # arithmetic (the same IEEE operations either way, so the result is unchanged).
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = np.asarray(R, dtype=np.float64).ravel().tolist()
+    cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
+    cos_t = min(1.0, max(-1.0, cos_t))
+    w0, w1, w2 = r21 - r12, r02 - r20, r10 - r01
+    if cos_t > 0.99999:
+        # theta < 4.5e-3 rad: theta / sin(theta) = 1 + theta^2 / 6 to 1e-11.
+        k = 0.5 * (1.0 + (1.0 - cos_t) / 3.0)
+        return k * w0, k * w1, k * w2
+    if cos_t > -0.999:
+        theta = math.acos(cos_t)
+        k = 0.5 * theta / math.sin(theta)
+        return k * w0, k * w1, k * w2
+    v0, v1, v2 = Rotation.from_matrix(R).as_rotvec().tolist()
+    return v0, v1, v2

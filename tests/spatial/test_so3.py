@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from vfal.control.so3 import (
+from vfal.spatial.so3 import (
     exp3,
     exp_so3,
     log3,
