@@ -13,6 +13,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "vfal"
 
 # Bottom (0) to top: a package may import its own layer and the ones below.
 LAYERS = {
+    "config": 0,
     "interfaces": 0,
     "spatial": 0,
     "scenario": 0,

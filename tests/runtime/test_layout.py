@@ -175,8 +175,8 @@ def _example() -> dict[str, Any]:
         ("controller", "start_move", 12, "12 is outside the allowed range [1, 9]"),
         ("runtime", "fifo_priority", 0, "0 is outside the allowed range [1, 99]"),
         ("runtime", "nice", 30, "30 is outside the allowed range [-20, 19]"),
-        ("runtime", "priority", "rt", "Input should be 'normal', 'nice' or 'fifo'"),
-        ("runtime", "gc", "off", "Input should be 'auto' or 'idle'"),
+        ("runtime", "priority", "rt", "allowed values: 'normal', 'nice' or 'fifo'"),
+        ("runtime", "gc", "off", "allowed values: 'auto' or 'idle'"),
         ("runtime", "cpus", [-1], "CPU numbers [-1] must be in [0, 1023]"),
     ],
 )

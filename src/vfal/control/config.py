@@ -15,14 +15,12 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from vfal.config import StrictModel
 
 
-class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
-
-
-class LMLConfig(_Frozen):
+class LMLConfig(StrictModel):
     """The online-learned linear contact model (:mod:`vfal.control.lml`).
 
     The LML state is scaled (see :mod:`vfal.control.lml`): positions in mm, rotations in deg,
@@ -47,7 +45,7 @@ class LMLConfig(_Frozen):
     (chosen: 1000 cycles = 8 s at 125 Hz, a few insertions' worth)."""
 
 
-class TargetFilterConfig(_Frozen):
+class TargetFilterConfig(StrictModel):
     """The latency-compensating constant-velocity target filter (:mod:`.target_filter`)."""
 
     position_noise_std_m: float = Field(1.5e-3, gt=0.0, le=1.0)
@@ -93,7 +91,7 @@ class TargetFilterConfig(_Frozen):
     """Smoothing of the normalised innovation squared, per accepted estimate (chosen: ~10)."""
 
 
-class TrackerConfig(_Frozen):
+class TrackerConfig(StrictModel):
     """The cross-coupled PD approach tracker (paper, "The approaching stage")."""
 
     k_vp_s: float = Field(0.016, ge=0.0, le=1.0)
@@ -122,7 +120,7 @@ class TrackerConfig(_Frozen):
     """The descent target stops this far below the entry: no contact by then = not found [m]."""
 
 
-class InsertionConfig(_Frozen):
+class InsertionConfig(StrictModel):
     """The contact-rich insertion stage (paper eq. 1 and 2)."""
 
     lambda_reg: float = Field(0.1, ge=0.0, le=1e6)
@@ -158,7 +156,7 @@ class InsertionConfig(_Frozen):
     """Speed of the lift [m/s] (chosen)."""
 
 
-class FinPeakConfig(_Frozen):
+class FinPeakConfig(StrictModel):
     """The online fin-peak detector (:mod:`vfal.control.fin_peaks`); forces as push = -Fz."""
 
     prominence_n: float = Field(2.0, gt=0.0, le=100.0)
@@ -178,7 +176,7 @@ class FinPeakConfig(_Frozen):
     largest sim fin peak, 20 N, below |F_max|)."""
 
 
-class RecoveryConfig(_Frozen):
+class RecoveryConfig(StrictModel):
     """Failure recovery (paper, end of Method)."""
 
     max_retries: int = Field(3, ge=0, le=100)
@@ -189,7 +187,7 @@ class RecoveryConfig(_Frozen):
     """Tracking must be healthy this long before leaving the retreat [s] (chosen: 2 frames)."""
 
 
-class AdaptiveLambdaConfig(_Frozen):
+class AdaptiveLambdaConfig(StrictModel):
     """Adaptive lambda (beyond the paper), see docs/control.md.
 
     lambda = lambda_min + (lambda_max - lambda_min) * mu * rho with the motion factor
@@ -234,7 +232,7 @@ class TerminalVelocity(StrEnum):
     """The filter's velocity predicted at contact, held (force-only methods, notes)."""
 
 
-class MethodConfig(_Frozen):
+class MethodConfig(StrictModel):
     """The knobs that distinguish the named methods (:mod:`vfal.control.methods`)."""
 
     name: str = "vfal"
@@ -262,7 +260,7 @@ class MethodConfig(_Frozen):
     (:class:`LateralReliefConfig`; beyond the paper)."""
 
 
-class LateralReliefConfig(_Frozen):
+class LateralReliefConfig(StrictModel):
     """Lateral relief in contact (beyond the paper, :mod:`vfal.control.lateral_relief`)."""
 
     deadband_n: float = Field(2.0, ge=0.0, le=100.0)
@@ -275,7 +273,7 @@ class LateralReliefConfig(_Frozen):
     docs/control.md, "VFAL+")."""
 
 
-class ControllerConfig(_Frozen):
+class ControllerConfig(StrictModel):
     """Everything :class:`vfal.control.VFALController` needs."""
 
     control_period_s: float = Field(0.008, gt=0.0, le=1.0)

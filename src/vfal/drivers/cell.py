@@ -36,18 +36,15 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Discriminator,
     Field,
     Tag,
-    ValidationError,
     field_validator,
     model_validator,
 )
 
+from vfal.config import ConfigError, StrictModel, load_yaml_model, validate_model
 from vfal.drivers.addresses import ip_literal
 from vfal.drivers.camera.realsense import RealSenseConfig
 from vfal.drivers.estimator.link import EstimatorLinkConfig
@@ -59,11 +56,11 @@ from vfal.drivers.pose_config import PoseConfig
 from vfal.safety import SafetyConfig
 
 
-class CellFileError(ValueError):
+class CellFileError(ConfigError):
     """A cell file that cannot be used; the message lists every problem."""
 
 
-class ControllerSection(BaseModel):
+class ControllerSection(StrictModel):
     """The FANUC controller.
 
     Attributes:
@@ -83,8 +80,6 @@ class ControllerSection(BaseModel):
         T_userframe_base: Robot base in the controller's active user frame (Cartesian mode).
         T_tool_utool: The controller's active UTOOL in the project's tool frame.
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     host: str
     port: int = Field(default=STREAM_MOTION_PORT, ge=1, le=65535)
@@ -122,7 +117,7 @@ class ControllerSection(BaseModel):
         return RMIConfig(host=self.host, port=self.rmi_port)
 
 
-class FTSection(BaseModel):
+class FTSection(StrictModel):
     """The wrist force/torque sensor.
 
     Attributes:
@@ -140,8 +135,6 @@ class FTSection(BaseModel):
         sign: +1 if the sensor reports the environment's push on the tool, -1 if the reaction.
         zero_window: Samples averaged by zero().
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     source: Literal["stream_motion", "netft", "none"] = "stream_motion"
     host: str | None = None
@@ -183,7 +176,7 @@ class FTSection(BaseModel):
         )
 
 
-class ToolSection(BaseModel):
+class ToolSection(StrictModel):
     """The tool.
 
     Attributes:
@@ -191,12 +184,10 @@ class ToolSection(BaseModel):
             relative to the URDF flange frame of crx10ia_l.yaml.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
     T_flange_tool: PoseConfig = PoseConfig()
 
 
-class SyntheticTargetSection(BaseModel):
+class SyntheticTargetSection(StrictModel):
     """The fake cell's stand-in for a camera: a hole pose in the robot base frame, optionally
     moving, seen with noise and latency (there is no camera on the fake controller).
 
@@ -216,8 +207,6 @@ class SyntheticTargetSection(BaseModel):
         rotation_noise_deg: Std of each rotation-vector component [deg].
         seed: Seed of the noise.
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     source: Literal["synthetic"] = "synthetic"
     T_base_hole: PoseConfig
@@ -256,7 +245,7 @@ def resolve_path(value: str, base_dir: Path | None) -> Path:
     return p if p.is_absolute() or base_dir is None else base_dir / p
 
 
-class CadMeshSection(BaseModel):
+class CadMeshSection(StrictModel):
     """The tracked object's CAD mesh (vfal.perception.cad_mesh.load_cad_mesh).
 
     Attributes:
@@ -267,15 +256,13 @@ class CadMeshSection(BaseModel):
         spacing_m: Surface sample spacing [m]: 2 mm suits the D4xx's depth noise at 0.6 m.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
     mesh: str = Field(min_length=1)
     unit_m: float = Field(default=1.0, gt=0.0, le=1.0)
     T_object_hole: PoseConfig
     spacing_m: float = Field(default=0.002, ge=0.0005, le=0.01)
 
 
-class _CameraSource(BaseModel):
+class _CameraSource(StrictModel):
     """Fields every camera source shares.
 
     Attributes:
@@ -286,8 +273,6 @@ class _CameraSource(BaseModel):
         latency_s: Capture-to-availability delay given to the controller [s]; unset: the
             estimator's measured compute time (the real delay).
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     model: CadMeshSection
     T_base_camera: PoseConfig | None = None
@@ -368,7 +353,7 @@ VisionSection = Annotated[
 CAMERA_SOURCES = ("replay", "realsense")
 
 
-class RuntimeSection(BaseModel):
+class RuntimeSection(StrictModel):
     """Watchdog thresholds of the real-time loop (vfal.runtime.watchdog.WatchdogConfig).
 
     Attributes:
@@ -390,8 +375,6 @@ class RuntimeSection(BaseModel):
         nice: Nice value [-20, 19] (``priority: nice``, or ``fifo`` refused).
         cpus: CPUs the session's threads may run on (unset: all).
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     max_late_s: float = Field(default=0.024, gt=0.0, le=0.5)
     max_state_age_s: float = Field(default=0.048, gt=0.0, le=1.0)
@@ -421,10 +404,8 @@ class RuntimeSection(BaseModel):
         return v
 
 
-class CellConfig(BaseModel):
+class CellConfig(StrictModel):
     """A whole cell. See the module docstring and docs/hardware.md."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     name: str = Field(min_length=1)
     controller: ControllerSection
@@ -463,17 +444,6 @@ class CellConfig(BaseModel):
         return out
 
 
-def _describe(e: ValidationError) -> list[str]:
-    lines = []
-    for err in e.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        msg = err["msg"]
-        if err["type"] == "extra_forbidden":
-            msg = "unknown field"
-        lines.append(f"  {loc} = {err.get('input')!r}: {msg}")
-    return lines
-
-
 def _resolve_vision_paths(data: dict[str, Any], base_dir: Path) -> dict[str, Any]:
     """The file's ``vision`` paths made absolute from ``base_dir`` (``vfal:`` names kept)."""
     v = data.get("vision")
@@ -491,27 +461,19 @@ def _resolve_vision_paths(data: dict[str, Any], base_dir: Path) -> dict[str, Any
 
 def cell_from_dict(data: Any, source: str = "<dict>", base_dir: Path | None = None) -> CellConfig:
     """Validates a cell; ``base_dir``: the folder relative paths in it start from."""
-    if not isinstance(data, dict):
-        raise CellFileError(
-            f"{source}: expected a mapping at the top level, got {type(data).__name__}"
-        )
-    if base_dir is not None:
+    if base_dir is not None and isinstance(data, dict):
         data = _resolve_vision_paths(data, base_dir)
-    try:
-        return CellConfig.model_validate(data)
-    except ValidationError as e:
-        raise CellFileError("\n".join([f"{source}: invalid cell file", *_describe(e)])) from e
+    return validate_model(CellConfig, data, source, kind="cell file", error=CellFileError)
 
 
 def load_cell(path: str | Path) -> CellConfig:
     """Reads and validates a cell file; raises :class:`CellFileError` on any problem."""
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise CellFileError(f"{p}: cannot read: {e}") from e
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise CellFileError(f"{p}: not valid YAML: {e}") from e
-    return cell_from_dict(data, str(p), p.resolve().parent)
+    base_dir = p.resolve().parent
+    return load_yaml_model(
+        CellConfig,
+        p,
+        kind="cell file",
+        error=CellFileError,
+        prepare=lambda data: _resolve_vision_paths(data, base_dir),
+    )

@@ -5,17 +5,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 from scipy.spatial.transform import Rotation
 
+from vfal.config import StrictModel
 from vfal.spatial import Pose
 
 
-class PoseConfig(BaseModel):
+class PoseConfig(StrictModel):
     """``T_a_b`` as ``xyz_m`` (origin of b in a [m]) and ``rpy_deg`` (extrinsic x-y-z angles
     [deg], the URDF convention: ``R = Rz(yaw) Ry(pitch) Rx(roll)``)."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     xyz_m: tuple[float, float, float] = Field(default=(0.0, 0.0, 0.0))
     rpy_deg: tuple[float, float, float] = Field(default=(0.0, 0.0, 0.0))

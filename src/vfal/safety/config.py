@@ -8,36 +8,57 @@ conservative figures for insertion work on a collaborative CRX, not the arm's ma
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from dataclasses import dataclass
+from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, model_validator
+from pydantic import GetCoreSchemaHandler, model_validator
+from pydantic_core import core_schema
+
+from vfal.config import StrictModel
 
 
-def in_range(lo: float, hi: float, unit: str, *, lo_open: bool = True) -> AfterValidator:
-    """A validator: ``lo < x <= hi`` (or ``lo <= x`` with ``lo_open=False``), finite."""
-    left = "(" if lo_open else "["
+@dataclass(frozen=True)
+class _InRange:
+    """The validator :func:`in_range` returns (pydantic reads ``__get_pydantic_core_schema__``)."""
 
-    def check(x: float) -> float:
-        ok = math.isfinite(x) and (x > lo if lo_open else x >= lo) and x <= hi
+    lo: float
+    hi: float
+    unit: str
+    lo_open: bool
+
+    def check(self, x: float) -> float:
+        ok = math.isfinite(x) and (x > self.lo if self.lo_open else x >= self.lo) and x <= self.hi
         if not ok:
-            raise ValueError(f"{x} is outside the allowed range {left}{lo}, {hi}] {unit}")
+            left = "(" if self.lo_open else "["
+            allowed = f"{left}{self.lo}, {self.hi}] {self.unit}"
+            raise ValueError(f"{x} is outside the allowed range {allowed}")
         return x
 
-    return AfterValidator(check)
+    def __get_pydantic_core_schema__(
+        self, source: Any, handler: GetCoreSchemaHandler
+    ) -> core_schema.CoreSchema:
+        # A float whose inf and NaN reach the check, which refuses them naming the range like
+        # any other value outside it (the config's own "finite number" error names no range).
+        return core_schema.no_info_after_validator_function(
+            self.check, core_schema.float_schema(allow_inf_nan=True)
+        )
+
+
+def in_range(lo: float, hi: float, unit: str, *, lo_open: bool = True) -> _InRange:
+    """A validator: ``lo < x <= hi`` (or ``lo <= x`` with ``lo_open=False``), finite."""
+    return _InRange(lo, hi, unit, lo_open)
 
 
 Vec3 = tuple[float, float, float]
 
 
-class WorkspaceBox(BaseModel):
+class WorkspaceBox(StrictModel):
     """Axis-aligned box in the robot base frame that the TCP target never leaves.
 
     Attributes:
         min_m: Lower corner (x, y, z) [m].
         max_m: Upper corner (x, y, z) [m]; every component > the lower one.
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     min_m: Vec3 = (0.2, -0.6, 0.05)
     max_m: Vec3 = (1.1, 0.6, 1.2)
@@ -53,7 +74,7 @@ class WorkspaceBox(BaseModel):
         return self
 
 
-class ForceLimits(BaseModel):
+class ForceLimits(StrictModel):
     """Contact limits; exceeding one aborts the insertion and retreats along the tool's -z.
 
     Attributes:
@@ -64,8 +85,6 @@ class ForceLimits(BaseModel):
         retreat_speed_m_s: TCP speed of the retreat [m/s].
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
     max_force_n: Annotated[float, in_range(0.0, 500.0, "N")] = 60.0
     max_torque_nm: Annotated[float, in_range(0.0, 50.0, "N m")] = 5.0
     max_wrench_age_s: Annotated[float, in_range(0.0, 1.0, "s")] = 0.05
@@ -73,7 +92,7 @@ class ForceLimits(BaseModel):
     retreat_speed_m_s: Annotated[float, in_range(0.0, 0.1, "m/s")] = 0.02
 
 
-class SafetyConfig(BaseModel):
+class SafetyConfig(StrictModel):
     """Limits enforced on every command, whatever the backend.
 
     Attributes:
@@ -93,8 +112,6 @@ class SafetyConfig(BaseModel):
             controller; the tracker then only shapes holds, brakes and retreats. The NaN,
             force, torque and stale-sensor rules apply either way.
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     workspace: WorkspaceBox = WorkspaceBox()
     tcp_speed_m_s: Annotated[float, in_range(0.0, 0.75, "m/s")] = 0.25

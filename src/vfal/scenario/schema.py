@@ -10,19 +10,15 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from vfal.config import StrictModel
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(
-        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
-    )
-
-
-class Range(_Strict):
+class Range(StrictModel):
     """A closed interval [low, high] from which a per-trial value is drawn uniformly."""
 
     low: float
@@ -43,7 +39,7 @@ def _range(low: float, high: float) -> Range:
     return Range(low=low, high=high)
 
 
-class PhysicsConfig(_Strict):
+class PhysicsConfig(StrictModel):
     timestep_s: Annotated[float, Field(gt=0, le=0.002)] = 0.001
     """MuJoCo step [s]; 1 ms keeps peg-hole penetration below 0.05 mm (measured by the probe).
     The control period and the F/T sample period must be multiples of it."""
@@ -54,7 +50,7 @@ class PhysicsConfig(_Strict):
 LimitStage = Literal["replan", "saturate"]
 
 
-class ArmControllerConfig(_Strict):
+class ArmControllerConfig(StrictModel):
     """Emulation of the industrial position controller behind a 125 Hz streaming interface."""
 
     control_period_s: Annotated[float, Field(gt=0, le=0.1)] = 0.008
@@ -95,7 +91,7 @@ class ArmControllerConfig(_Strict):
 PayloadCompensation = Literal["model", "rest"]
 
 
-class SensorConfig(_Strict):
+class SensorConfig(StrictModel):
     """The wrist F/T sensor (FANUC FS-15iA)."""
 
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = 250.0
@@ -121,7 +117,7 @@ class SensorConfig(_Strict):
     calibrated payload model."""
 
 
-class GripperConfig(_Strict):
+class GripperConfig(StrictModel):
     """The compliant TPU gripper: a 6-DoF spring-damper between the sensor and the nut."""
 
     lateral_stiffness_n_m: PositiveFloat = 2000.0
@@ -163,7 +159,7 @@ NUT_PRESETS: dict[str, dict[str, object]] = {
 }
 
 
-class NutConfig(_Strict):
+class NutConfig(StrictModel):
     """A Christmas-tree pushnut: core, fins, tip and head. Ranges are drawn per trial."""
 
     kind: NutKind = "cylinder"
@@ -208,7 +204,7 @@ class NutConfig(_Strict):
     """Half the side of the square head that seats on the panel [mm]."""
 
 
-class HoleConfig(_Strict):
+class HoleConfig(StrictModel):
     """The hole in a thin panel on the base."""
 
     radial_clearance_mm: Annotated[float, Field(gt=0, le=2)] = 0.3
@@ -224,7 +220,7 @@ class HoleConfig(_Strict):
 BaseKind = Literal["fixed", "cable_1d", "motor_3d", "human_2d"]
 
 
-class CableConfig(_Strict):
+class CableConfig(StrictModel):
     """1D base on a linear track, pulled through an elastic cable."""
 
     speed_mm_s: NonNegFloat = 40.0
@@ -255,7 +251,7 @@ class CableConfig(_Strict):
     there."""
 
 
-class Segment(_Strict):
+class Segment(StrictModel):
     """One leg of a piecewise-linear trajectory."""
 
     velocity_mm_s: tuple[float, float, float]
@@ -264,7 +260,7 @@ class Segment(_Strict):
     """How long the leg lasts [s]; the legs repeat."""
 
 
-class MotorConfig(_Strict):
+class MotorConfig(StrictModel):
     """3D motorised slider on a preprogrammed piecewise-linear trajectory."""
 
     segments: tuple[Segment, ...] = (
@@ -285,7 +281,7 @@ class MotorConfig(_Strict):
     """Per-trial time offset into the trajectory [s]."""
 
 
-class HumanConfig(_Strict):
+class HumanConfig(StrictModel):
     """2D base pushed by hand: smooth random velocity (Ornstein-Uhlenbeck)."""
 
     speed_rms_mm_s: NonNegFloat = 20.0
@@ -300,7 +296,7 @@ class HumanConfig(_Strict):
     """Soft bound on how far the hand wanders from the start [mm]."""
 
 
-class BaseConfig(_Strict):
+class BaseConfig(StrictModel):
     kind: BaseKind = "fixed"
     """Which base: fixed, cable_1d, motor_3d or human_2d."""
     hole_position_m: tuple[float, float, float] = (0.62, 0.0, 0.10)
@@ -322,7 +318,7 @@ _LEGACY_NOISE_RANGE_M = 0.5  # the range the older depth_noise_m was given at [m
 _D435_BASELINE_M = 0.050
 
 
-class CameraConfig(_Strict):
+class CameraConfig(StrictModel):
     width_px: Annotated[int, Field(ge=16, le=4096)] = 320
     """Image width [px]."""
     height_px: Annotated[int, Field(ge=16, le=4096)] = 240
@@ -384,7 +380,7 @@ class CameraConfig(_Strict):
 EstimatorName = Literal["cad", "fast"]
 
 
-class VisionConfig(_Strict):
+class VisionConfig(StrictModel):
     estimator: EstimatorName = "fast"
     """Pose estimator of a trial: "cad" (registration of the CAD model on rendered RGB-D
     frames, vfal.perception.CadPoseEstimator) or "fast" (ground truth plus the noise, latency
@@ -517,7 +513,7 @@ class VisionConfig(_Strict):
         return self
 
 
-class OcclusionEvent(_Strict):
+class OcclusionEvent(StrictModel):
     """An object passing between the camera and the base."""
 
     start_s: NonNegFloat
@@ -529,7 +525,7 @@ class OcclusionEvent(_Strict):
 StartPose = Literal["above_true_hole", "above_nominal_hole"]
 
 
-class TrialConfig(_Strict):
+class TrialConfig(StrictModel):
     max_duration_s: PositiveFloat = 20.0
     """A trial that has not ended by then fails with reason 'timeout' [s]."""
     approach_height_mm: PositiveFloat = 30.0
@@ -546,7 +542,7 @@ class TrialConfig(_Strict):
     and approach-stage failures (reported apart, as the paper does) can happen."""
 
 
-class Scenario(_Strict):
+class Scenario(StrictModel):
     """One simulated cell. See docs/scenarios.md for every field's unit, meaning and source."""
 
     name: str

@@ -26,8 +26,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
+from vfal.config import StrictModel
 from vfal.interfaces import CameraIntrinsics, Clock, RGBDFrame
 
 # What the D4xx offers at the colour sensor's sizes used here (Intel's D400 datasheet, table
@@ -42,7 +43,7 @@ class RealSenseError(RuntimeError):
     """The camera cannot be opened, or a frame cannot be used (the message says why)."""
 
 
-class RealSenseConfig(BaseModel):
+class RealSenseConfig(StrictModel):
     """The camera's streams.
 
     Attributes:
@@ -53,8 +54,6 @@ class RealSenseConfig(BaseModel):
         max_frame_age_s: A frame whose mapped capture time is older than this when it arrives
             is refused [s] (a stalled USB transfer; the estimate would be stale anyway).
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     serial: str | None = None
     width_px: int = Field(default=640, ge=320, le=1280)

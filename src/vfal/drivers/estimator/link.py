@@ -21,8 +21,9 @@ from collections import Counter, deque
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from vfal.config import StrictModel
 from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.estimator import protocol as proto
 from vfal.drivers.estimator.clock_sync import ClockSync, sample
@@ -34,7 +35,7 @@ ESTIMATOR_PORT = 60600
 SEQUENCE_HALF = 1 << 31
 
 
-class EstimatorLinkConfig(BaseModel):
+class EstimatorLinkConfig(StrictModel):
     """Where the estimator is and what the receiver accepts from it.
 
     Attributes:
@@ -52,8 +53,6 @@ class EstimatorLinkConfig(BaseModel):
         min_confidence: A POSE below this confidence is handed on as lost.
         recv_timeout_s: Longest the receive thread blocks before checking for a PING due [s].
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     host: IPLiteral = "127.0.0.1"
     port: int = Field(default=ESTIMATOR_PORT, ge=1, le=65535)

@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from vfal.config import StrictModel
 from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.fanuc.stream_motion.units import (
     joints_deg,
@@ -45,7 +46,7 @@ class RMIError(RuntimeError):
     """The controller refused a request (``ErrorID`` != 0), or could not be reached."""
 
 
-class RMIConfig(BaseModel):
+class RMIConfig(StrictModel):
     """RMI settings.
 
     Attributes:
@@ -57,8 +58,6 @@ class RMIConfig(BaseModel):
         group: Motion group of the arm.
         utool, uframe: Tool and user frame numbers of Cartesian setup moves.
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     host: IPLiteral
     port: int = Field(default=RMI_PORT, ge=1, le=65535)

@@ -39,8 +39,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from vfal.config import StrictModel
 from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.ft.base import BiasedWrenchBuffer
 from vfal.drivers.ft.mounting import SensorMounting
@@ -161,7 +162,7 @@ def fetch_calibration(host: str, port: int = HTTP_PORT, timeout_s: float = 2.0) 
     return parse_calibration_xml(text)
 
 
-class NetFTConfig(BaseModel):
+class NetFTConfig(StrictModel):
     """Net F/T settings.
 
     Attributes:
@@ -177,8 +178,6 @@ class NetFTConfig(BaseModel):
         start_attempts: Start requests sent within ``reply_timeout_s`` (a lost request is
             sent again) [-].
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     host: IPLiteral
     port: int = Field(default=RDT_PORT, ge=1, le=65535)

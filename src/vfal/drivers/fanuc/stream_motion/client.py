@@ -40,8 +40,9 @@ from typing import Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from vfal.config import StrictModel
 from vfal.drivers.addresses import IPLiteral
 from vfal.drivers.fanuc.stream_motion import packets as pk
 from vfal.drivers.fanuc.stream_motion.limits import StreamLimits
@@ -105,7 +106,7 @@ class RobotNotReadyError(StreamMotionError):
     """The first status shows the robot in error or e-stopped."""
 
 
-class StreamMotionConfig(BaseModel):
+class StreamMotionConfig(StrictModel):
     """Client settings. Defaults suit a CRX on an R-30iB Mini Plus.
 
     Attributes:
@@ -132,8 +133,6 @@ class StreamMotionConfig(BaseModel):
         T_tool_utool: The controller's active UTOOL in the project's tool frame (Cartesian
             mode and status Cartesian positions).
     """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
 
     host: IPLiteral
     port: int = Field(default=STREAM_MOTION_PORT, ge=1, le=65535)
