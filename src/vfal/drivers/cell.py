@@ -36,13 +36,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import (
-    Discriminator,
-    Field,
-    Tag,
-    field_validator,
-    model_validator,
-)
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from vfal.config import ConfigError, StrictModel, load_yaml_model, validate_model
 from vfal.drivers.addresses import ip_literal
