@@ -12,20 +12,21 @@ Who uses what, and why two forms of some maps remain (each result is reproduced 
 the trials, so a caller keeps the arithmetic it was written with):
 
 * The controller (``vfal.control``: controller, target filter, approach tracker) and the
-  environment's per-step reference: :func:`exp3`, :func:`log3`, the products and the
-  quaternion maps here.
+  Gymnasium environment's actions (``vfal.envs``): :func:`exp3`, :func:`log3`, the products
+  and the quaternion maps here.
 * The simulator's model text (``vfal.sim.mjcf``): :func:`mat_to_quat` for the tool mount and
   :func:`quat_exp` / :func:`quat_mul` for the chamfer boxes. Printed to nine significant digits
   they give the same MJCF text as scipy's ``Rotation`` did for every built-in scenario and every
   allowed ``hole.ring_segments``, so the simulated cell is unchanged.
-* Inverse kinematics and the environment's step (``pose_error``, ``rotation_log``): the
-  acos-based log :func:`rotation_log`, with scipy near pi. It differs from :func:`log3`
-  (atan2-based) in the last bits, which would change the IK iterates and so every trial.
+* Pose errors (``vfal.spatial.pose_error``: the IK, the safety layer's joint check, the
+  simulated position controller) and the environment's action of a command: the acos-based log
+  :func:`rotation_log`, with scipy near pi. It differs from the atan2-based :func:`log3` in
+  the last bits, which would change the IK iterates and so every trial.
 * :class:`vfal.spatial.Pose`'s conversions (``quat_wxyz``, ``rotvec_rad``,
   ``from_position_quat_wxyz``, ``from_position_rotvec``) and ``integrate_twist`` keep scipy's
-  ``Rotation``: :func:`mat_to_quat` agrees with it to ~1 ulp but not bit for bit (about 85% of
-  random rotations differ in the last bit), and those results reach recordings, the drivers'
-  poses and the simulated trajectories.
+  ``Rotation``: :func:`mat_to_quat` agrees with it to 2 machine epsilons (4.4e-16) but not bit
+  for bit (85% of 20000 random rotations differ), and those results reach recordings, the
+  drivers' poses and the simulated trajectories.
 """
 
 from __future__ import annotations
