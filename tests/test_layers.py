@@ -5,6 +5,7 @@ is still an arrow)."""
 from __future__ import annotations
 
 import ast
+import runpy
 from collections import defaultdict
 from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
@@ -124,3 +125,16 @@ def test_the_modules_load_without_circles() -> None:
         TopologicalSorter(_module_level_imports()).prepare()
     except CycleError as err:  # pragma: no cover - the failure's message
         raise AssertionError(f"module-level import circle: {err.args[1]}") from None
+
+
+def test_the_drawn_graph_is_the_code_s() -> None:
+    """docs/architecture.md's diagram is what scripts/import_graph.py draws from the code."""
+    script = runpy.run_path(str(SRC.parents[1] / "scripts" / "import_graph.py"))
+    doc = (SRC.parents[1] / "docs" / "architecture.md").read_text()
+    want = script["mermaid"](script["package_graph"](SRC), LAYERS)
+    assert script["drawn"](doc) == want, "redraw it: python scripts/import_graph.py --write"
+    # and the drawing's arrows all point down the layers (the graph test above, on the picture)
+    for line in want.splitlines():
+        if "-->" in line:
+            a, b = (x.strip() for x in line.split("-->"))
+            assert LAYERS[b] <= LAYERS[a], line

@@ -123,6 +123,24 @@ class RGBDCamera(Protocol):
         ...
 
 
+@dataclass(frozen=True, eq=False)
+class TargetObservation:
+    """One hole-pose estimate from the vision pipeline.
+
+    Attributes:
+        capture_time_s: When the image was exposed [s], runtime clock.
+        available_time_s: When the estimate reached the controller [s] (capture + latency).
+        T_base_hole: Hole frame in the robot base frame: origin at the centre of the hole's
+            entry, +z into the hole. Ignored when ``lost``.
+        lost: The estimator lost the object (no usable pose).
+    """
+
+    capture_time_s: float
+    available_time_s: float
+    T_base_hole: Pose
+    lost: bool = False
+
+
 @runtime_checkable
 class Clock(Protocol):
     """The runtime's time base.

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
 from enum import StrEnum
 from typing import NamedTuple
 
@@ -40,28 +39,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vfal.control.config import TargetFilterConfig
-from vfal.spatial import Pose
+from vfal.interfaces import TargetObservation
 from vfal.spatial.so3 import Mat3, Vec3, exp3, log3, mat_mul, mat_mul_tn, mat_vec
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True, eq=False)
-class TargetObservation:
-    """One hole-pose estimate from the vision pipeline.
-
-    Attributes:
-        capture_time_s: When the image was exposed [s], runtime clock.
-        available_time_s: When the estimate reached the controller [s] (capture + latency).
-        T_base_hole: Hole frame in the robot base frame: origin at the centre of the hole's
-            entry, +z into the hole. Ignored when ``lost``.
-        lost: The estimator lost the object (no usable pose).
-    """
-
-    capture_time_s: float
-    available_time_s: float
-    T_base_hole: Pose
-    lost: bool = False
 
 
 class ObservationOutcome(StrEnum):

@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from vfal.control import TargetObservation
+from vfal.interfaces import TargetObservation
 from vfal.spatial import Pose
 
 
