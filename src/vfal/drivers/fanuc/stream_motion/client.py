@@ -10,13 +10,13 @@ Life cycle (each step raises a specific :class:`StreamMotionError` before any mo
     client.close()
 
 Threads: a receive thread answers every status packet with exactly one command (same
-``sequence_no``). What it sends comes from a jerk-limited tracker
-(:mod:`vfal.safety.jerk_limiter`) that moves the wire set-point toward the latest target set by
-:meth:`command`; the tracker runs below the controller's threshold tables times
-``limit_margin``, so a velocity, acceleration or jerk limit is never exceeded on the wire, and
-a TCP step above the speed cap is replaced by a braking step. If :meth:`command` goes quiet for
-``command_timeout_s`` the thread brakes to a stop by itself: the controller only coasts (the
-reference: 70-120 ms at the last velocity), so the client is the backstop.
+``sequence_no``). What it sends comes from a :class:`vfal.safety.joint_streamer.JointStreamer`
+that moves the wire set-point toward the latest target set by :meth:`command` (IK of the pose
+there); it runs below the controller's threshold tables times ``limit_margin``, so a velocity,
+acceleration or jerk limit is never exceeded on the wire, and a TCP step above the speed cap is
+replaced by a braking step. If :meth:`command` goes quiet for ``command_timeout_s`` the thread
+brakes to a stop by itself: the controller only coasts (the reference: 70-120 ms at the last
+velocity), so the client is the backstop.
 
 Faults (documented in docs/hardware.md): a duplicate or older status is ignored; a gap in the
 status sequence (lost or reordered packets) is filled by also sending the commands for the
@@ -53,33 +53,19 @@ from vfal.drivers.fanuc.stream_motion.units import (
 from vfal.drivers.pose_config import PoseConfig
 from vfal.drivers.realtime_clock import MonotonicClock
 from vfal.interfaces import Clock, ToolState
-from vfal.kinematics import Chain, solve_ik
-from vfal.safety.jerk_limiter import (
-    AxisLimits,
-    TrackerState,
-    brake_step,
-    desired_velocity,
-    velocity_step,
-)
+from vfal.kinematics import Chain
+from vfal.safety.joint_streamer import JointStreamer, JointStreamerStats
 from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
 
 STREAM_MOTION_PORT = 60015
 
-TCP_SOFT_CAP_FRACTION = 0.85
-TCP_SCALE_REFRESH_CYCLES = 5  # statuses between refreshes of the TCP velocity scale (40 ms)
 _HALTED = pk.RobotStatusBits.IN_ERROR | pk.RobotStatusBits.E_STOPPED
 """robot_status bits that mean the arm is halted (in error or e-stopped)."""
 STOP_RESEND_S = 0.05  # the stop packet is sent again this often while statuses still come [s]
 STOP_LINGER_S = 1.0  # ... for at most this long [s]
 STOP_QUIET_SLACK_S = 0.004  # silence counted as ended: two cycles plus this (a late status) [s]
-"""The tracker aims at this fraction of the (margined) TCP cap; the rest absorbs the lag of
-the jerk-limited velocity loop and the curvature of the joint-to-TCP map."""
-
-IK_MAX_ITERATIONS = 20
-"""IK iterations per :meth:`StreamMotionClient.command` (~0.7 ms each, in the caller's thread);
-a target not solved within them is refused and counted in ``ik_failures``."""
 
 _Reply = TypeVar("_Reply", pk.CapabilityPacket, pk.ThresholdResponse)
 _Packet = TypeVar("_Packet", pk.StatusPacket, pk.CapabilityPacket, pk.ThresholdResponse)
@@ -156,8 +142,9 @@ class StreamMotionConfig(BaseModel):
 
 
 @dataclass
-class StreamStats:
-    """Counters of one session (read them after :meth:`StreamMotionClient.stop`)."""
+class StreamStats(JointStreamerStats):
+    """Counters of one session (read them after :meth:`StreamMotionClient.stop`); the
+    streamer's (TCP interventions, command timeouts, IK failures, rejected targets) included."""
 
     packets_sent: int = 0
     packets_received: int = 0
@@ -166,12 +153,7 @@ class StreamStats:
     duplicates_or_stale: int = 0
     sequence_gaps: int = 0
     gap_commands_sent: int = 0
-    tcp_speed_interventions: int = 0
-    tcp_scaled_cycles: int = 0
-    command_timeouts: int = 0
     stop_packets: int = 0
-    ik_failures: int = 0
-    rejected_targets: int = 0
     faults: list[str] = field(default_factory=list)
 
 
@@ -214,31 +196,16 @@ class StreamMotionClient:
         self._fault: str | None = None
         self._last_seq: int | None = None
         self._last_sent_seq: int | None = None
-        self._state: TrackerState | None = None
-        self._q_target: FloatArray | None = None
-        self._qdot_ff = np.zeros(self._n)
-        self._target_time_s = -np.inf
+        self._streamer: JointStreamer | None = None  # from start(): the target and the tracker
         self._q_meas: FloatArray | None = None
         self._qdot_meas = np.zeros(self._n)
         self._meas_time_s = 0.0
         self._meas_stamp_ms: int | None = None
         self._status_time_s = 0.0
         self._forces: deque[ForceSample] = deque(maxlen=1024)
-        spec = chain.spec
-        # No point of the arm is farther than this from any joint axis: bounds the TCP speed
-        # by sum(|qdot_i|) * reach without a Jacobian (a TCP limit that cannot bind is skipped).
-        self._reach_bound_m = (
-            sum(float(np.linalg.norm(j.origin_m)) for j in spec.joints)
-            + float(np.linalg.norm(spec.flange_offset_m))
-            + float(np.linalg.norm(chain.T_flange_tool.position_m))
-        )
         self._tool_cache: tuple[int, ToolState] | None = None
         self.protocol_version = pk.PROTOCOL_VERSION
         """The version negotiated at connect: min(controller's available, MAX_PROTOCOL_VERSION)."""
-        self._tcp_scale = 1.0
-        self._tcp_scale_cycles = 0
-        self._lim_margin: AxisLimits | None = None  # the controller's limits at limit_margin
-        self._lim_tcp: AxisLimits | None = None  # ... with the TCP velocity scale
         self._commanding = False  # a command has been sent this session
         self._last_command_sent = False  # ... and one with is_last_command
         self._data_style = (
@@ -252,56 +219,21 @@ class StreamMotionClient:
         return self._dt_s
 
     def command(self, T_base_tool_target: Pose, twist_base_tool_terminal: FloatArray) -> None:
-        """Sets the target the tracker moves toward; ignored (counted) if non-finite or if IK
-        does not converge, so the previous target stays."""
-        twist = np.asarray(twist_base_tool_terminal, dtype=np.float64).reshape(-1)
-        if (
-            not T_base_tool_target.is_finite()
-            or twist.shape != (6,)
-            or not np.all(np.isfinite(twist))
-        ):
+        """Sets the target the tracker moves toward; ignored (counted) if non-finite, if IK
+        does not converge, or before :meth:`start`, so the previous target stays."""
+        streamer = self._streamer
+        if streamer is None:
             self.stats.rejected_targets += 1
             return
-        with self._lock:
-            seed = self._q_target if self._q_target is not None else self._q_meas
-        if seed is None:
-            self.stats.rejected_targets += 1
-            return
-        # 1 um / 10 urad: far below what the arm resolves; each IK iteration costs ~0.7 ms
-        # of the 8 ms cycle, so the default 0.1 um would buy nothing but time.
-        ik = solve_ik(
-            self.chain,
-            T_base_tool_target,
-            seed,
-            tol_position_m=1e-6,
-            tol_rotation_rad=1e-5,
-            max_iterations=IK_MAX_ITERATIONS,
-        )
-        if not ik.converged:
-            self.stats.ik_failures += 1
-            return
-        qdot_ff = np.zeros(self._n)
-        if np.any(twist != 0.0):
-            J = self.chain.jacobian(ik.q)
-            damping = 1e-3  # [m or rad], as solve_ik's: bounded joint rates near singularities
-            qdot_ff = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), twist)
-        with self._lock:
-            self._q_target = ik.q
-            self._qdot_ff = qdot_ff
-            self._target_time_s = time.monotonic()
+        streamer.set_pose_target(T_base_tool_target, twist_base_tool_terminal)
 
     def command_joints(self, q_target_rad: FloatArray, qdot_ff_rad_s: FloatArray) -> None:
         """Joint-space variant of :meth:`command` (setup moves, tests)."""
-        q = np.asarray(q_target_rad, dtype=np.float64).reshape(-1)
-        qd = np.asarray(qdot_ff_rad_s, dtype=np.float64).reshape(-1)
-        if q.shape != (self._n,) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+        streamer = self._streamer
+        if streamer is None:
             self.stats.rejected_targets += 1
             return
-        lo, hi = self.chain.spec.lower_rad, self.chain.spec.upper_rad
-        with self._lock:
-            self._q_target = np.clip(q, lo, hi)
-            self._qdot_ff = qd
-            self._target_time_s = time.monotonic()
+        streamer.set_joint_target(q_target_rad, qdot_ff_rad_s)
 
     def tool_state(self) -> ToolState:
         """Tool pose from the latest status's joint angles (FK of the project's chain) and the
@@ -440,11 +372,7 @@ class StreamMotionClient:
                 "controller before streaming"
             )
         status = self._wait_until_ready(status)
-        q0 = joints_rad(status.joint_angle_deg[: self._n])
-        with self._lock:
-            self._state = TrackerState.at_rest(q0)
-            self._q_target = q0.copy()
-            self._target_time_s = time.monotonic()
+        self._streamer = self._new_streamer(joints_rad(status.joint_angle_deg[: self._n]))
         if self.config.request_force:
             self._send(
                 pk.ForceSensorConfigPacket(
@@ -454,6 +382,27 @@ class StreamMotionClient:
         self._on_status(status)
         self._thread = threading.Thread(target=self._run, name="stream-motion-rx", daemon=True)
         self._thread.start()
+
+    def _new_streamer(self, q_start_rad: FloatArray) -> JointStreamer:
+        """The target and the tracker of a session that starts at rest at ``q_start_rad``,
+        within the controller's limits and TCP cap at ``limit_margin`` (or the cell's lower
+        cap), counting in :attr:`stats`."""
+        assert self.limits is not None
+        margin = self.config.limit_margin
+        tcp_cap_m_s = self.limits.tcp_speed_m_s * margin
+        if self.config.tcp_speed_cap_m_s is not None:
+            tcp_cap_m_s = min(tcp_cap_m_s, self.config.tcp_speed_cap_m_s)
+        return JointStreamer(
+            self.chain,
+            self.limits.joints.scaled(margin),
+            tcp_cap_m_s,
+            self._dt_s,
+            q_start_rad,
+            tau_position_s=self.config.tau_position_s,
+            tau_velocity_s=self.config.tau_velocity_s,
+            target_timeout_s=self.config.command_timeout_s,
+            stats=self.stats,
+        )
 
     def _wait_until_ready(self, status: pk.StatusPacket) -> pk.StatusPacket:
         """The first status with the ready-for-command bit, within ``ready_timeout_s``;
@@ -512,7 +461,7 @@ class StreamMotionClient:
             self._thread.join(timeout=1.0)
         if self._sock is None:
             return
-        if self._commanding and not self._last_command_sent and self._state is not None:
+        if self._commanding and not self._last_command_sent:
             self._answer_with_last_command()
         self._stop_until_silent()
 
@@ -523,7 +472,8 @@ class StreamMotionClient:
         while (s := self._next_status(deadline)) is not None:
             if self._last_seq is None or s.sequence_no > self._last_seq:
                 self._last_seq = s.sequence_no
-                self._send_command(s.sequence_no, True)
+                assert self._streamer is not None  # a command was sent
+                self._send_command(s.sequence_no, self._streamer.state.position, True)
                 return
 
     def _stop_until_silent(self) -> None:
@@ -674,98 +624,22 @@ class StreamMotionClient:
         # Commands for sequence numbers the controller can still use: it executes command n
         # start_move cycles after status n, so the last start_move - 1 missed ones are in time.
         fill = 0 if first else min(gap, self.config.start_move - 1)
+        assert self._streamer is not None  # set by start() before the first status
         for seq in range(s.sequence_no - fill, s.sequence_no + 1):
-            last = self._advance(now)
-            self._send_command(seq, last)
+            stopping = self._stopping
+            step = self._streamer.advance(now, stopping)
+            timed_out = stopping and now - self._stop_started_s > self.config.stop_timeout_s
+            last = step.done or timed_out
+            self._send_command(seq, step.state.position, last)
             if seq != s.sequence_no:
                 self.stats.gap_commands_sent += 1
             if last:
                 self._last_sent_seq = seq
                 return
 
-    def _advance(self, now: float) -> bool:
-        """Steps the tracker once; True when this is the session's last command."""
-        assert self._state is not None and self.limits is not None
-        lim = self._tcp_scaled_limits()
-        with self._lock:
-            q_t, qd_ff, t_set = self._q_target, self._qdot_ff.copy(), self._target_time_s
-        stale = now - t_set > self.config.command_timeout_s
-        if stale and not self._stopping:
-            self.stats.command_timeouts += 1
-        prev = self._state
-        if self._stopping or stale or q_t is None:
-            nxt = brake_step(prev, lim, self._dt_s, tau_velocity_s=self.config.tau_velocity_s)
-        else:
-            v_des = desired_velocity(
-                prev, q_t, qd_ff, lim, tau_position_s=self.config.tau_position_s
-            )
-            # Scale the joint velocity so that the TCP's stays under the soft cap; the
-            # velocity loop does not overshoot v_des, so the hard cap below is a last resort.
-            soft_cap = self._tcp_cap_m_s * TCP_SOFT_CAP_FRACTION
-            if float(np.sum(np.abs(v_des))) * self._reach_bound_m > soft_cap:
-                tcp_des = float(np.linalg.norm(self.chain.jacobian(prev.position)[:3] @ v_des))
-                if tcp_des > soft_cap:
-                    v_des = v_des * (soft_cap / tcp_des)
-            nxt = velocity_step(prev, v_des, lim, self._dt_s, self.config.tau_velocity_s)
-            if self._tcp_speed_m_s(prev.position, nxt.position) > self._tcp_cap_m_s:
-                self.stats.tcp_speed_interventions += 1
-                nxt = brake_step(prev, lim, self._dt_s, tau_velocity_s=self.config.tau_velocity_s)
-        self._state = nxt
-        if not self._stopping:
-            return False
-        at_rest_rad_s = 1e-6  # [rad/s]: 0.06 mdeg/s, far below any threshold's resolution
-        timed_out = now - self._stop_started_s > self.config.stop_timeout_s
-        return bool(np.all(np.abs(nxt.velocity) < at_rest_rad_s)) or timed_out
-
-    def _tcp_scaled_limits(self) -> AxisLimits:
-        """The controller's joint limits at ``limit_margin``, with the velocity limits scaled
-        so that the TCP cannot pass the cap in any direction: the TCP speed is at most
-        sum_i |J_v,i| |qdot_i|, so limits whose weighted sum stays under the cap keep it there
-        whatever the joints do (conservative). The scale is refreshed every
-        TCP_SCALE_REFRESH_CYCLES statuses (the column norms change slowly with the pose); the
-        limits are rebuilt only when it changes. Without it the tracker, bound by the jerk
-        limit, overshoots a TCP-scaled velocity target: the wire passed a 250 mm/s cell cap at
-        309 mm/s."""
-        assert self._state is not None and self.limits is not None
-        if self._lim_margin is None:
-            self._lim_margin = self.limits.joints.scaled(self.config.limit_margin)
-        lim = self._lim_margin
-        if self._tcp_scale_cycles <= 0:
-            J = self.chain.jacobian(self._state.position)[:3]
-            bound = float(np.sqrt(np.add.reduce(J * J, axis=0)) @ lim.velocity)
-            scale = min(1.0, self._tcp_cap_m_s / bound) if bound > 0 else 1.0
-            if scale != self._tcp_scale or self._lim_tcp is None:
-                self._tcp_scale = scale
-                self._lim_tcp = (
-                    lim
-                    if scale >= 1.0
-                    else AxisLimits(lim.velocity * scale, lim.acceleration, lim.jerk)
-                )
-            self._tcp_scale_cycles = TCP_SCALE_REFRESH_CYCLES
-        self._tcp_scale_cycles -= 1
-        if self._tcp_scale < 1.0:
-            self.stats.tcp_scaled_cycles += 1
-        assert self._lim_tcp is not None
-        return self._lim_tcp
-
-    @property
-    def _tcp_cap_m_s(self) -> float:
-        assert self.limits is not None
-        cap = self.limits.tcp_speed_m_s * self.config.limit_margin
-        cell_cap = self.config.tcp_speed_cap_m_s
-        return cap if cell_cap is None else min(cap, cell_cap)
-
-    def _tcp_speed_m_s(self, q0: FloatArray, q1: FloatArray) -> float:
-        bound = float(np.sum(np.abs(q1 - q0))) * self._reach_bound_m / self._dt_s
-        if bound <= self._tcp_cap_m_s:
-            return bound
-        p0 = self.chain.fk(q0).position_m
-        p1 = self.chain.fk(q1).position_m
-        return float(np.linalg.norm(p1 - p0)) / self._dt_s
-
-    def _send_command(self, seq: int, last: bool) -> None:
-        assert self._state is not None
-        q = self._state.position
+    def _send_command(self, seq: int, q: FloatArray, last: bool) -> None:
+        """The command answering status ``seq``: joint angles ``q`` (n,) [rad] on the wire
+        in the session's data style."""
         if self.config.command_mode == "joint":
             pos = np.zeros(pk.N_AXES)
             pos[: self._n] = joints_deg(q)
