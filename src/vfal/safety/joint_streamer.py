@@ -215,8 +215,8 @@ class JointStreamer:
         qdot_ff = np.zeros(self._n)
         if np.any(twist != 0.0):
             J = self.chain.jacobian(ik.q)
-            damping = FEED_FORWARD_DAMPING
-            qdot_ff = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), twist)
+            reg = FEED_FORWARD_DAMPING**2 * np.eye(6)
+            qdot_ff = J.T @ np.linalg.solve(J @ J.T + reg, twist)
         with self._lock:
             self._q_target = ik.q
             self._qdot_ff = qdot_ff
