@@ -47,7 +47,7 @@ def make_streamer(
         tcp_cap_m_s,
         DT,
         q_start_rad,
-        tau_position_s=0.064,
+        tau_position_s=0.064,  # the client's defaults
         tau_velocity_s=0.016,
         target_timeout_s=TIMEOUT_S,
         monotonic_s=clock,
@@ -59,7 +59,6 @@ def run(
     clock: ScriptedClock,
     steps: int,
     *,
-    stopping: bool = False,
     retarget: Callable[[], object] | None = None,
 ) -> list[np.ndarray]:
     """``steps`` set-points, the clock one cycle on before each; ``retarget()`` (if given) is
@@ -69,7 +68,7 @@ def run(
         clock.t_s += DT
         if retarget is not None:
             retarget()
-        out.append(streamer.advance(clock.t_s, stopping).state.position)
+        out.append(streamer.advance(clock.t_s, stopping=False).state.position)
     return out
 
 
