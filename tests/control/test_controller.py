@@ -247,3 +247,23 @@ def test_insertion_advances_at_the_capped_speed_relative_to_the_hole() -> None:
     # The z normalisation: every decision goes one insertion step deeper relative to the moving
     # hole (the prior always asks to go deeper); 1 % covers the tilt the rotation control adds.
     np.testing.assert_allclose(np.diff(depth)[1:], step, rtol=0.01)
+
+
+def test_hole_estimate_is_the_filters_prediction_and_none_when_lost() -> None:
+    from scipy.spatial.transform import Rotation as _R
+
+    c = VFALController()
+    assert c.hole_estimate(0.0) is None  # no estimate yet
+    R = _R.from_rotvec([3.0, 0.1, 0.0]).as_matrix()
+    for k in range(5):  # a hole moving at 20 mm/s along base x, seen at 20 Hz
+        t = 0.05 * k
+        T = Pose(np.array([0.6 + 0.02 * t, 0.0, 0.1]), R)
+        c.filter.add(TargetObservation(t, t + 0.01, T), t + 0.01)
+    pred = c.filter.predict(0.21)
+    got = c.hole_estimate(0.21)
+    assert got is not None
+    # The unsmoothed prediction (1e-12: the same floats through two routes to the rotation).
+    np.testing.assert_allclose(got.position_m, pred.position_m, atol=1e-12)
+    np.testing.assert_allclose(got.rotation, pred.rotation, atol=1e-12)
+    c.filter.add(TargetObservation(0.22, 0.23, Pose.identity(), lost=True), 0.23)
+    assert c.hole_estimate(0.23) is None  # the estimator flagged the hole lost

@@ -318,6 +318,17 @@ class VFALController:
         self._decision_twist: Sequence[float] = _ZERO6_F  # sync_vfal: the last decision's twist
         self._decision_fb: Sequence[float] = _ZERO6_F  # ... and its velocity term
 
+    def hole_estimate(self, t_s: float) -> Pose | None:
+        """The target filter's hole ``T_base_hole`` at ``t_s`` [s], unsmoothed; None before the
+        first estimate and while tracking is lost (what the safety layer's corridor is checked
+        against: :class:`vfal.safety.HoleEstimate`). Reads the filter without changing it."""
+        f = self.filter
+        if not f.initialised or f.tracking(t_s)[0]:
+            return None
+        position, rotvec, _ = f.predict_floats(t_s)
+        R = mat_mul(f.reference_rotation, exp3(*rotvec))
+        return Pose(np.array(position), np.array(R).reshape(3, 3))
+
     # -- the cycle ----------------------------------------------------------------------------
 
     def step(

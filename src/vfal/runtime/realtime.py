@@ -83,6 +83,7 @@ _LAYER_REASONS = {
     "stale_wrench": StopReason.STALE_WRENCH,
     "nan_command": StopReason.NAN_COMMAND,
     "force_abort": StopReason.FORCE_ABORT,
+    "corridor_exit": StopReason.CORRIDOR_EXIT,
 }
 
 

@@ -127,6 +127,7 @@ class SessionSummary:
     ik_failures: int = 0
     alarms: list[str] = field(default_factory=list)
     safety_events: list[dict[str, Any]] = field(default_factory=list)
+    corridor_peak_mm: float | None = None
     vision: dict[str, Any] | None = None
     target_filter: dict[str, int] | None = None
     ft_bias_sensor: list[float] | None = None
@@ -520,6 +521,7 @@ class RobotSession:
             chain=self.chain,
             q_seed_rad=client.joint_positions_rad(),
             clock=self.clock,
+            hole_estimate=getattr(self.controller.inner, "hole_estimate", None),
         )
         self.layer = layer
         self._settle_and_zero(layer)
@@ -596,6 +598,7 @@ class RobotSession:
             s.safety_events = [
                 {"time_s": e.time_s, "kind": e.kind, "detail": e.detail} for e in self.layer.events
             ]
+            s.corridor_peak_mm = self.layer.corridor_peak_m * 1e3
         if self._source is not None:
             s.ft_bias_sensor = [float(x) for x in self._source.bias_sensor]
         if vision is not None:

@@ -235,6 +235,10 @@ def run_trial(
     vision = make_vision(cell, estimator or scenario.vision.estimator, tap)
     # The safety layer stands between the controller and the simulated arm, as on the robot:
     # the controller only ever sees the layer and the layer's wrench source.
+    # No hole estimate, so no corridor below the entry (a hardware session's check): in the
+    # simulator its figures are measured instead (docs/hardware.md, "The corridor"), since
+    # failing trials wander past any radius that successful ones stay within before they fail
+    # another way, and a stop there would change their recorded failure reasons.
     safety = SafetyLayer(cell.robot, SIM_SAFETY, wrench_source=cell.ft, clock=cell)
     assert safety.wrench_source is not None
     loop = ControlLoop(

@@ -30,6 +30,8 @@ class StopReason(StrEnum):
     """The safety layer refused a non-finite command."""
     FORCE_ABORT = "force_abort"
     """A force or torque limit: the safety layer retreated and stopped."""
+    CORRIDOR_EXIT = "corridor_exit"
+    """Below the hole's entry plane the target left the lateral corridor: the layer stopped."""
     CONTROLLER_FAULT = "controller_fault"
     """The robot controller reported an error or e-stop, or went silent."""
     LOOP_ERROR = "loop_error"
@@ -43,6 +45,7 @@ FAULT_REASONS = frozenset(
         StopReason.STALE_STATE,
         StopReason.NAN_COMMAND,
         StopReason.FORCE_ABORT,
+        StopReason.CORRIDOR_EXIT,
         StopReason.CONTROLLER_FAULT,
         StopReason.LOOP_ERROR,
     }

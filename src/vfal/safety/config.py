@@ -86,6 +86,15 @@ class SafetyConfig(BaseModel):
         joint_speed_fraction: Fraction of each joint's rated speed (crx10ia_l.yaml) the
             commanded motion may need (checked when the layer is given a chain) (0, 1].
         force: Contact limits.
+        corridor_radius_mm: Lateral corridor below the hole's entry plane [mm]: while the
+            commanded tool point is below the plane of the current hole estimate (its depth
+            along the hole's +z is > 0), its distance from the hole's axis must stay within
+            this; beyond it the layer stops (checked when the layer is given a hole estimate).
+            Default 10 mm: the nut still seats 3.1 mm off the axis on the compliant 1D base
+            (docs/sim.md, ``max_lateral_error_seated_mm``; 1.4 mm on the 3D base), and the
+            corridor leaves 7 mm beyond that for the estimate's error and the command's lead
+            over the arm: in the simulator's successful trials the target came at most 7.1 mm
+            off the estimated axis below the entry (docs/hardware.md, "The corridor").
         shape_motion: True: the layer's own jerk-limited tracker shapes every command (for
             backends that stream set-points as given). False: commands pass through unchanged
             (workspace-clamped, terminal speed capped at the TCP speed limit) for backends that
@@ -105,4 +114,5 @@ class SafetyConfig(BaseModel):
     angular_jerk_rad_s3: Annotated[float, in_range(0.0, 5000.0, "rad/s^3")] = 250.0
     joint_speed_fraction: Annotated[float, in_range(0.0, 1.0, "")] = 0.5
     force: ForceLimits = ForceLimits()
+    corridor_radius_mm: Annotated[float, in_range(0.0, 50.0, "mm")] = 10.0
     shape_motion: bool = True

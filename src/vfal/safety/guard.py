@@ -11,8 +11,15 @@ the backend. Rules, applied to every :meth:`SafetyLayer.command` in this order:
    ``max_torque_nm``; one over the limit, or a non-finite one, latches RETREAT: the TCP backs
    out ``retreat_distance_m`` along the tool's -z at ``retreat_speed_m_s``, then STOPPED.
 3. **Stale sensor**: with a wrench source, no sample for ``max_wrench_age_s`` latches HOLD.
-4. **Workspace box**: the target position is clamped into the box (counted, not latched).
-5. **Motion limits**: the forwarded set-point follows the (clamped) target through the
+4. **Corridor**: with a hole estimate (``hole_estimate``, the controller's belief of
+   ``T_base_hole`` at the end of the cycle), a target position below the hole's entry plane
+   (depth ``z_hole . (p - t_hole) > 0``) farther than ``corridor_radius_mm`` from the hole's
+   axis is not forwarded; the layer latches STOPPED (event ``corridor_exit``) and brakes to
+   rest from the last forwarded set-point. No estimate (None: none yet, tracking lost): no
+   check. The check is on the controller's target, before clamping and shaping, so a target
+   outside the corridor never starts the set-point toward it.
+5. **Workspace box**: the target position is clamped into the box (counted, not latched).
+6. **Motion limits**: the forwarded set-point follows the (clamped) target through the
    jerk-limited tracker of :mod:`vfal.safety.jerk_limiter`, per Cartesian axis, for position
    and rotation, at the configured limits divided by sqrt(3): so the *norm* of the TCP speed,
    acceleration and jerk (finite differences of the forwarded set-points) never exceeds the
@@ -20,13 +27,14 @@ the backend. Rules, applied to every :meth:`SafetyLayer.command` in this order:
    more than ``joint_speed_fraction`` of its rated speed.
 
 HOLD and STOPPED decelerate to rest at the same limits and stay there; :meth:`resume` clears a
-HOLD (not a STOPPED: a force abort ends the trial).
+HOLD (not a STOPPED: a force abort or a corridor exit ends the trial).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
@@ -52,6 +60,11 @@ _TAU_POSITION_CYCLES = 8.0  # position-loop time constant [cycles]; see jerk_lim
 _TAU_VELOCITY_CYCLES = 2.0  # velocity-loop time constant [cycles]
 _RETREAT_DONE_M = 1e-4  # [m]: retreat target reached within 0.1 mm
 _AT_REST_M_S = 1e-6  # [m/s + rad/s]: set-point speed counted as stopped (1 um/s)
+
+
+HoleEstimate = Callable[[float], Pose | None]
+"""Time [s, the layer's clock] -> the hole's estimated pose ``T_base_hole`` at that time (origin
+at the centre of the hole's entry, +z into the hole), or None while there is no usable one."""
 
 
 class SafetyState(Enum):
@@ -98,6 +111,7 @@ class SafetyLayer:
         chain: Arm kinematics for the joint speed rule (None: rule off).
         q_seed_rad: (n,) joint angles near the start pose, to seed the rule's IK [rad].
         clock: Time base for the stale-sensor rule and event stamps.
+        hole_estimate: The hole the corridor rule is checked against (None: rule off).
     """
 
     def __init__(
@@ -109,6 +123,7 @@ class SafetyLayer:
         chain: Chain | None = None,
         q_seed_rad: ArrayLike | None = None,
         clock: Clock | None = None,
+        hole_estimate: HoleEstimate | None = None,
     ) -> None:
         if (chain is None) != (q_seed_rad is None):
             raise ValueError("chain and q_seed_rad: give both (joint speed rule) or neither")
@@ -122,6 +137,10 @@ class SafetyLayer:
         self.state = SafetyState.OK
         self.events: list[SafetyEvent] = []
         self.workspace_clamps = 0
+        self._hole_estimate = hole_estimate
+        self._corridor_radius_m = config.corridor_radius_mm * 1e-3
+        self.corridor_peak_m = 0.0
+        """Largest distance from the hole's axis of a target below its entry plane [m]."""
         self._lin = AxisLimits(
             np.full(3, config.tcp_speed_m_s / _SQRT3),
             np.full(3, config.tcp_acceleration_m_s2 / _SQRT3),
@@ -207,6 +226,8 @@ class SafetyLayer:
         if not finite and self.state is SafetyState.OK:
             self._latch(SafetyState.HOLD, "nan_command", "non-finite target pose or twist")
         self._check_stale()
+        if self.state is SafetyState.OK and self._hole_estimate is not None:
+            self._check_corridor(T_base_tool_target.position_m)
         if self.state is SafetyState.RETREAT:
             self._step_retreat()
         elif self.state is SafetyState.OK:
@@ -261,6 +282,26 @@ class SafetyLayer:
                 SafetyState.HOLD,
                 "stale_wrench",
                 f"no wrench for {age:.3f} s (max {self.config.force.max_wrench_age_s})",
+            )
+
+    def _check_corridor(self, p_target_m: FloatArray) -> None:
+        assert self._hole_estimate is not None
+        T_hole = self._hole_estimate(self._now() + self._dt)  # the target is for the cycle's end
+        if T_hole is None:
+            return
+        d = p_target_m - T_hole.position_m
+        z_hole = T_hole.rotation[:, 2]
+        depth = float(z_hole @ d)
+        if depth <= 0.0:
+            return
+        lateral = float(np.linalg.norm(d - depth * z_hole))
+        self.corridor_peak_m = max(self.corridor_peak_m, lateral)
+        if lateral > self._corridor_radius_m:
+            self._latch(
+                SafetyState.STOPPED,
+                "corridor_exit",
+                f"target {lateral * 1e3:.1f} mm off the hole's axis at {depth * 1e3:.1f} mm "
+                f"below its entry (corridor {self.config.corridor_radius_mm:g} mm)",
             )
 
     def _start_retreat(self, detail: str) -> None:
