@@ -52,6 +52,18 @@ def test_mounting_sign_flips_everything() -> None:
         SensorMounting(Pose.identity(), sign=0.5)
 
 
+def test_mounting_to_sensor_inverts_to_tool() -> None:
+    # The worked example backwards, and random mountings both ways round (1e-12: float
+    # rounding of two rotations and two cross products on O(10) numbers).
+    np.testing.assert_allclose(MOUNT.to_sensor(WRENCH_TOOL), WRENCH_SENSOR, atol=1e-12)
+    rng = np.random.default_rng(1)
+    for sign in (1.0, -1.0):
+        T_ts = Pose(rng.normal(size=3) * 0.1, Rotation.random(random_state=rng).as_matrix())
+        m = SensorMounting(T_ts, sign)
+        w = rng.normal(size=6) * 10.0
+        np.testing.assert_allclose(m.to_tool(m.to_sensor(w)), w, atol=1e-12)
+
+
 def test_mounting_is_a_rigid_change_of_frame() -> None:
     """Power is frame-invariant: F.v + T.w is the same in both frames for a rigid motion."""
     rng = np.random.default_rng(0)

@@ -30,8 +30,9 @@ def record_cmd(
 ) -> None:
     """Record the RGB-D stream of the simulated cell's camera or of a RealSense D4xx.
 
-    A simulated recording stores the camera's true pose as T_base_camera; `vfal robot` replays
-    it with a cell file's `vision: {source: replay, ...}` (examples/cell_replay.yaml).
+    A simulated recording stores the camera's true pose as T_base_camera (and, of the fixed
+    base, the true hole as T_base_hole, for the fake cell's contact plant); `vfal robot`
+    replays it with a cell file's `vision: {source: replay, ...}` (examples/cell_replay.yaml).
 
     Example: vfal record --scenario 1d --seed 1 --seconds 3 --out recordings/base_1d
     """
@@ -57,6 +58,9 @@ def record_cmd(
                 clock="sim",
                 depth_encoding=depth,
                 T_base_camera=cam.T_world_camera(),
+                # The true hole, where the base stands still (a moving base's would need the
+                # replay's clock offset to be of use).
+                T_base_hole=cell.hole_pose() if scn.base.kind == "fixed" else None,
                 source=f"vfal record --scenario {scn.name} --seed {seed}",
             )
             n = record(cam, cell, writer, seconds)

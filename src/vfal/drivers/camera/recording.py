@@ -19,12 +19,16 @@ A recording is a folder::
      "frame_rate_hz": 20.0,                            # nominal
      "clock": "sim",                                   # what capture_time_s was measured on
      "T_base_camera": {"xyz_m": [...], "quat_wxyz": [...]} | null,   # if known
+     "T_base_hole": {"xyz_m": [...], "quat_wxyz": [...]} | null,     # a still base's hole
      "source": "vfal record --scenario 1d --seed 1"}
 
 ``capture_time_s`` is the exposure time on the recorder's clock (the simulator's, or the host's
 monotonic clock for a real camera), strictly increasing; a replay maps it onto its own clock by
 an offset (:class:`vfal.drivers.camera.replay.ReplayCamera`). Depth is along the optical axis,
-registered to the colour image (the same ``K``).
+registered to the colour image (the same ``K``). ``T_base_hole`` (optional; a recording of the
+simulated fixed base stores it) is the true hole, its entry's centre with +z into the hole, for
+a base that did not move while recording: what a fake cell's contact plant puts the hole at
+(:mod:`vfal.drivers.fakes.plant`).
 """
 
 from __future__ import annotations
@@ -68,6 +72,8 @@ class RecordingInfo:
         source: Free text: what made the recording.
         capture_times_s: (N,) capture time of each frame [s], strictly increasing.
         rgb_files, depth_files: Each frame's files, relative to ``path``.
+        T_base_hole: The hole in the robot base frame, if the recording knows it and the base
+            stood still.
     """
 
     path: Path
@@ -81,6 +87,7 @@ class RecordingInfo:
     capture_times_s: NDArray[np.float64]
     rgb_files: tuple[str, ...]
     depth_files: tuple[str, ...]
+    T_base_hole: Pose | None = None
 
     def __len__(self) -> int:
         return len(self.capture_times_s)
@@ -131,6 +138,7 @@ class RecordingWriter:
         depth_encoding: ``png16`` (default, the D4xx's own z16 format) or ``npy_m``.
         depth_unit_m: Metres per count for ``png16`` (1 mm: the D4xx default).
         T_base_camera: The camera in the robot base frame, if known.
+        T_base_hole: The hole in the robot base frame, if known and the base stands still.
         source: Free text stored with the recording.
     """
 
@@ -144,6 +152,7 @@ class RecordingWriter:
         depth_encoding: str = "png16",
         depth_unit_m: float = 0.001,
         T_base_camera: Pose | None = None,
+        T_base_hole: Pose | None = None,
         source: str = "",
     ) -> None:
         self.path = Path(path)
@@ -174,6 +183,7 @@ class RecordingWriter:
             "frame_rate_hz": frame_rate_hz,
             "clock": clock,
             "T_base_camera": None if T_base_camera is None else _pose_json(T_base_camera),
+            "T_base_hole": None if T_base_hole is None else _pose_json(T_base_hole),
             "source": source,
         }
         self._meta = meta
@@ -274,13 +284,7 @@ def read_recording(path: str | Path) -> RecordingInfo:
     for name, v in (("depth_unit_m", unit), ("frame_rate_hz", rate)):
         if not (math.isfinite(v) and v > 0):
             raise RecordingError(f"{meta_p}: {name} = {v}: must be > 0")
-    T = None
-    if meta.get("T_base_camera") is not None:
-        tj = meta["T_base_camera"]
-        try:
-            T = Pose.from_position_quat_wxyz(tj["xyz_m"], tj["quat_wxyz"])
-        except (KeyError, TypeError, ValueError) as e:
-            raise RecordingError(f"{meta_p}: T_base_camera = {tj!r}: {e}") from e
+    T, T_hole = (_optional_pose(meta, key, meta_p) for key in ("T_base_camera", "T_base_hole"))
     csv_p = p / "frames.csv"
     try:
         with open(csv_p, newline="") as f:
@@ -316,7 +320,18 @@ def read_recording(path: str | Path) -> RecordingInfo:
         t,
         tuple(rgbs),
         tuple(depths),
+        T_hole,
     )
+
+
+def _optional_pose(meta: dict[str, Any], key: str, where: Path) -> Pose | None:
+    tj = meta.get(key)
+    if tj is None:
+        return None
+    try:
+        return Pose.from_position_quat_wxyz(tj["xyz_m"], tj["quat_wxyz"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise RecordingError(f"{where}: {key} = {tj!r}: {e}") from e
 
 
 def record(camera: RGBDCamera, clock: Clock, writer: RecordingWriter, seconds: float) -> int:

@@ -54,6 +54,7 @@ class FakeNetFT:
 
     Args:
         wrench_model: The load it reports (sensor frame).
+        port, http_port: RDT (UDP) and calibration (HTTP) ports on 127.0.0.1 (0: any free).
         counts_per_force, counts_per_torque: Its calibration.
         force_unit, torque_unit: Its calibration's units (as ``scfgfu``, ``scfgtu``).
         status_fault_at_s: From then on, records carry a non-zero status word.
@@ -67,6 +68,7 @@ class FakeNetFT:
         wrench_model: SensorWrenchModel,
         *,
         port: int = 0,
+        http_port: int = 0,
         rate_hz: float = 1000.0,
         counts_per_force: float = 1_000_000.0,
         counts_per_torque: float = 1_000_000.0,
@@ -111,7 +113,7 @@ class FakeNetFT:
             def log_message(self, *args: object) -> None:
                 pass
 
-        self._http = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
+        self._http = http.server.ThreadingHTTPServer(("127.0.0.1", http_port), _Handler)
         self._http_thread: threading.Thread | None = None
 
     @property

@@ -49,3 +49,11 @@ class SensorMounting:
         R = self.T_tool_sensor.rotation
         rotated = np.concatenate([R @ w[:3], R @ w[3:]])
         return shift_wrench_reference(rotated, self.T_tool_sensor.position_m)
+
+    def to_sensor(self, wrench_tool: ArrayLike) -> FloatArray:
+        """The inverse of :meth:`to_tool`: (6,) tool-frame wrench about the TCP -> what the
+        sensor reports, ``F_s = sign R' F_tool``, ``T_s = sign R' (T_tool - p x F_tool)`` (a
+        fake sensor's reading of a modelled contact)."""
+        w = shift_wrench_reference(wrench_tool, -self.T_tool_sensor.position_m)
+        R = self.T_tool_sensor.rotation
+        return self.sign * np.concatenate([R.T @ w[:3], R.T @ w[3:]])
