@@ -23,7 +23,16 @@ minus the send time of the status it answers; a command is due ``start_move`` cy
 that status) and commands too late for their slot, and the start-up cost of the buffering:
 ``start_move x 8 ms`` before the first commanded motion is executed.
 
+``--cell plant``: the sessions run `examples/cell_plant.yaml` against `vfal fake-controller
+--plant` (the contact plant, a fake Net F/T, vision from the recorded still base through the CAD
+estimator in its own process) with `vfal robot --duration-s`, so each session inserts, lifts and
+starts again for its whole length; per session also the tasks completed and the plant's seated
+nuts. ``--cell fake`` (default): `examples/cell_fake.yaml` (synthetic vision, no contact: the
+task fails after three descents and the session ends there).
+
 Examples:
+    .venv/bin/python benchmarks/loaded_loop.py --seconds 60 --sessions 5 --start-move 3 \
+        --layouts gc+fifo --cell plant
     .venv/bin/python benchmarks/loaded_loop.py --seconds 20 --sessions 3
     .venv/bin/python benchmarks/loaded_loop.py --seconds 60 --sessions 2 --start-move 9 \\
         --layouts gc+fifo
@@ -34,6 +43,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -45,7 +55,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-EXAMPLE_CELL = Path(__file__).resolve().parents[1] / "examples" / "cell_fake.yaml"
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+CELLS = {"fake": EXAMPLES / "cell_fake.yaml", "plant": EXAMPLES / "cell_plant.yaml"}
 BURNER = "while True: pass"
 PERIOD_MS = 8.0
 LAYOUTS: dict[str, dict[str, Any]] = {
@@ -87,11 +98,14 @@ def _fake_summary(fake: subprocess.Popen[str], seconds: float) -> str:
 
 
 def session(
-    seconds: float, start_move: int, layout: dict[str, Any], fake_priority: str
+    seconds: float, start_move: int, layout: dict[str, Any], fake_priority: str, cell: str
 ) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "vfal.drivers.cli", "fake-controller", "--port", "0"]
-    cmd += ["--rmi-port", "0", "--require-program", "--force", "--summary-json"]
-    cmd += ["--seconds", str(seconds + FAKE_EXTRA_S)]
+    cmd = [sys.executable, "-m", "vfal.drivers.cli", "fake-controller"]
+    if cell == "plant":
+        cmd += ["--plant", str(CELLS[cell]), "--free-ports"]
+    else:
+        cmd += ["--port", "0", "--rmi-port", "0", "--require-program", "--force"]
+    cmd += ["--summary-json", "--seconds", str(seconds + FAKE_EXTRA_S)]
     fake = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
@@ -102,17 +116,22 @@ def session(
     try:
         fake_policy = os.sched_getscheduler(fake.pid)
         assert fake.stderr is not None
-        banner = fake.stderr.readline().strip()  # fake controller on H:P, RMI on H:Q
-        ports = [int(part.rsplit(":", 1)[1]) for part in banner.split(", ")]
-        data = yaml.safe_load(EXAMPLE_CELL.read_text())
+        # fake controller on H:P, RMI on H:Q[, Net F/T on H:R (HTTP S)]
+        banner = fake.stderr.readline().strip()
+        ports = [int(x) for x in re.findall(r"(?::|HTTP )(\d+)", banner)]
+        data = yaml.safe_load(CELLS[cell].read_text())
         data["controller"] |= {"port": ports[0], "rmi_port": ports[1], "start_move": start_move}
+        if cell == "plant":
+            data["ft"] |= {"port": ports[2], "http_port": ports[3]}
+            data["vision"]["recording"] = str(CELLS[cell].parent / data["vision"]["recording"])
         data["runtime"] = dict(layout)
         with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
             yaml.safe_dump(data, f)
             cell_path = f.name
         argv = [sys.executable, "-m", "vfal.cli", "robot", "--cell", cell_path]
+        length = ["--duration-s" if cell == "plant" else "--seconds", str(seconds)]
         robot = subprocess.run(
-            [*argv, "--seconds", str(seconds), "--json"],
+            [*argv, *length, "--json"],
             capture_output=True,
             text=True,
             timeout=seconds + 60.0,
@@ -145,6 +164,9 @@ def session(
         "command_latency_ms": fake_summary.get("command_latency_ms"),
         "commands_too_late": fake_summary.get("commands_too_late"),
         "refused": s.get("refused", False),
+        "tasks_completed": sum(1 for t in s.get("tasks", []) if t.get("end") == "completed"),
+        "fin_peaks": [t.get("fin_peaks") for t in s.get("tasks", []) if t.get("end")],
+        "plant": fake_summary.get("plant"),
     }
 
 
@@ -189,6 +211,7 @@ def main() -> None:
     ap.add_argument("--layouts", default="plain,gc+fifo", help=f"of {', '.join(LAYOUTS)}")
     ap.add_argument("--load-procs", type=int, default=os.cpu_count() or 2, help="CPU burners")
     ap.add_argument("--fake-priority", choices=("fifo", "normal"), default="fifo")
+    ap.add_argument("--cell", choices=tuple(CELLS), default="fake", help="see the docstring")
     args = ap.parse_args()
     names = [x.strip() for x in args.layouts.split(",") if x.strip()]
     bad = [n for n in names if n not in LAYOUTS]
@@ -204,7 +227,7 @@ def main() -> None:
         for sm in moves:
             for name in names:
                 runs = [
-                    session(args.seconds, sm, LAYOUTS[name], args.fake_priority)
+                    session(args.seconds, sm, LAYOUTS[name], args.fake_priority, args.cell)
                     for _ in range(args.sessions)
                 ]
                 results.append(aggregate(name, sm, runs))
@@ -226,6 +249,7 @@ def main() -> None:
         "loadavg_before": load_before,
         "loadavg_after": os.getloadavg(),
         "seconds_per_session": args.seconds,
+        "cell": args.cell,
         "wall_s": time.monotonic() - t0,
         "layouts": results,
     }

@@ -381,6 +381,14 @@ def robot_cmd(
         ),
     ] = False,
     seconds: Annotated[float, typer.Option(help="Longest task time on the real clock [s].")] = 60.0,
+    duration_s: Annotated[
+        float | None,
+        typer.Option(
+            "--duration-s",
+            help="Repeat the task (insert, lift, re-approach) until this long has elapsed on "
+            "the real clock [s]; replaces --seconds.",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the session summary.")] = False,
 ) -> None:
     """Run one insertion task with the VFAL controller on a robot cell (docs/hardware.md).
@@ -397,6 +405,11 @@ def robot_cmd(
     From a recorded RGB-D stream (the simulated 1D base) through the CAD estimator on a mesh:
         vfal record --scenario 1d --seed 1 --seconds 3 --out examples/recordings/base_1d
         vfal robot --cell examples/cell_replay.yaml --json
+
+    With contact (the fakes' plant at the hole of the recorded still base), once or for 60 s:
+        vfal fake-controller --plant examples/cell_plant.yaml &
+        vfal robot --cell examples/cell_plant.yaml --json
+        vfal robot --cell examples/cell_plant.yaml --duration-s 60 --json
     """
     from vfal.drivers.cell import CellFileError, load_cell
     from vfal.runtime.robot_session import RobotSession, SessionRefused
@@ -411,14 +424,20 @@ def robot_cmd(
 
     if not (math.isfinite(seconds) and seconds > 0):
         refuse(f"--seconds: {seconds} must be > 0")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        refuse(f"--duration-s: {duration_s} must be > 0")
     try:
         cell_cfg = load_cell(cell)
     except CellFileError as err:
         refuse(str(err))
         return
-    session = RobotSession(cell_cfg, log=lambda m: typer.echo(m, err=True))
+    repeat = duration_s is not None
+    session = RobotSession(cell_cfg, repeat=repeat, log=lambda m: typer.echo(m, err=True))
     try:
-        summary = session.dry_run() if dry_run else session.run(seconds)
+        if dry_run:
+            summary = session.dry_run()
+        else:
+            summary = session.run(duration_s if duration_s is not None else seconds)
     except SessionRefused as err:
         refuse(f"refused before any motion: {err}", session.summary.to_json())
         return

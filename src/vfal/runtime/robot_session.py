@@ -13,8 +13,10 @@ Steps; every refusal raises :class:`SessionRefused` naming the problem, before a
     4. settle, zero    hold the start pose for zero_window + 5 cycles, zero the F/T sensor
     5. task            RealtimeLoop(ControlLoop(SafetyLayer, its wrench view, VisionWorker,
                        MonotonicClock, VFALController(method_config("vfal")))) until the task
-                       ends (DONE / FAILED), the time limit, a replay's last frame, or the
-                       watchdog; then brake to rest
+                       ends (DONE / FAILED; with ``repeat`` the controller is reset and the
+                       task starts again), the time limit, a replay's last frame, or the
+                       watchdog; then brake to rest; the safety layer's corridor is checked
+                       against the controller's ``hole_estimate``
     6. stop            client.stop() (brake, is_last_command, stop packet), close; RMI
                        FRC_Disconnect (kept open while streaming: closing it may end STREAM_MOTN)
 
@@ -107,6 +109,8 @@ class SessionSummary:
     stage_reached: str | None = None
     stages: list[str] = field(default_factory=list)
     inserted: bool = False
+    fin_peaks: int | None = None
+    tasks: list[dict[str, Any]] = field(default_factory=list)
     stop_reason: str | None = None
     stop_detail: str | None = None
     watchdog: dict[str, Any] | None = None
@@ -181,6 +185,9 @@ class RobotSession:
         watchdog: Watchdog thresholds (default: the cell file's ``runtime`` section).
         stop_at_task_end: End when the controller reaches DONE or FAILED (benchmarks that
             keep a controller busy pass False and rely on ``seconds``).
+        repeat: At DONE or FAILED, reset the controller (it needs a ``reset()``) and start the
+            task again from where the arm is (lift, re-approach, insert), until ``seconds``
+            (``vfal robot --duration-s``); ``summary.tasks`` lists each task.
         log: Progress lines (stderr in the CLI).
     """
 
@@ -191,6 +198,7 @@ class RobotSession:
         controller: Controller | None = None,
         watchdog: WatchdogConfig | None = None,
         stop_at_task_end: bool = True,
+        repeat: bool = False,
         log: Callable[[str], None] = lambda _: None,
     ) -> None:
         self.cell = cell
@@ -204,6 +212,9 @@ class RobotSession:
             else WatchdogConfig(rt.max_late_s, rt.max_state_age_s, rt.brake_timeout_s)
         )
         self.stop_at_task_end = stop_at_task_end
+        self.repeat = repeat
+        if repeat and not callable(getattr(self.controller.inner, "reset", None)):
+            raise ValueError("repeat: the controller has no reset() to start a task again")
         self.log = log
         self.clock = MonotonicClock()
         self.chain = Chain(load_crx10ia_l(), cell.tool.T_flange_tool.to_pose())
@@ -550,19 +561,29 @@ class RobotSession:
 
     def _on_cycle(self, c: Cycle) -> StopReason | None:
         stage = c.command.stage
+        tasks = self.summary.tasks
+        if not tasks:
+            tasks.append({"start_s": c.time_s, "end": None, "end_s": None, "fin_peaks": None})
         if not self._stages or self._stages[-1] is not stage:
             self._stages.append(stage)
             self.log(f"{c.time_s:8.3f} s  stage {stage.value}")
+            if stage is Stage.COMPLETE:
+                tasks[-1]["fin_peaks"] = c.command.info.fin_peaks
+                inner = self.controller.inner
+                if isinstance(inner, VFALController):
+                    tasks[-1]["fin_peak_forces_n"] = [round(f, 2) for f in inner.fins.peaks_n]
         est = self._estimator
         if isinstance(est, EstimatorProcess) and est.ended:
             return StopReason.VISION_ENDED
-        if not self.stop_at_task_end:
+        if not self.stop_at_task_end or stage not in (Stage.DONE, Stage.FAILED):
             return None
-        if stage is Stage.DONE:
-            return StopReason.COMPLETED
-        if stage is Stage.FAILED:
-            return StopReason.TASK_FAILED
-        return None
+        tasks[-1] |= {"end": "completed" if stage is Stage.DONE else "failed", "end_s": c.time_s}
+        if self.repeat:
+            self.controller.inner.reset()  # type: ignore[attr-defined]
+            tasks.append({"start_s": c.time_s, "end": None, "end_s": None, "fin_peaks": None})
+            self.log(f"{c.time_s:8.3f} s  task {len(tasks)}")
+            return None
+        return StopReason.COMPLETED if stage is Stage.DONE else StopReason.TASK_FAILED
 
     def _finish(
         self, client: StreamMotionClient, vision: VisionWorker | ExternalVision | None
@@ -578,6 +599,8 @@ class RobotSession:
         if reached:
             s.stage_reached = max(reached, key=STAGE_ORDER.index).value
         s.inserted = Stage.COMPLETE in self._stages
+        peaks = [t["fin_peaks"] for t in s.tasks if t["fin_peaks"] is not None]
+        s.fin_peaks = peaks[-1] if peaks else None
         rt = self.realtime
         if rt is not None:
             s.cycles = rt.jitter.count
