@@ -15,10 +15,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import typer
+from numpy.typing import NDArray
 
 from vfal.drivers.fakes.fanuc import FakeController, FakeControllerConfig, FaultInjection
-from vfal.drivers.fakes.netft import FakeNetFT
+from vfal.drivers.fakes.netft import FakeNetFT, SensorWrenchModel
 from vfal.drivers.fakes.plant import ContactPlant
 from vfal.drivers.fakes.rmi import FakeRMIServer
 
@@ -134,10 +136,10 @@ def fake_controller(
         typer.echo(json.dumps(summary))
 
 
-def plant_netft_model(contact: ContactPlant, fake: FakeController) -> Any:
+def plant_netft_model(contact: ContactPlant, fake: FakeController) -> SensorWrenchModel:
     """The fake Net F/T's load: the plant's reading at the fake arm's current pose."""
 
-    def model(_t_s: float) -> Any:
+    def model(_t_s: float) -> NDArray[np.float64]:
         return contact.sensor_wrench(fake.chain.fk(fake.joint_positions_rad()))
 
     return model
