@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from vfal.control import LinearForceModel
 from vfal.control.config import LMLConfig
-from vfal.control.lml import prior_G, prior_Sigma
+from vfal.control.lml import lml_update, prior_G, prior_Sigma
 
 N, M = 19, 6
 
@@ -213,3 +213,50 @@ def test_assignment_is_validated_and_counted() -> None:
     ref.update(w, y)
     # Same tolerance argument as test_lml_equals_kronecker_kalman_filter.
     np.testing.assert_allclose(model.G, ref.G, rtol=0.0, atol=1e-9)
+
+
+_EPS = float(np.finfo(np.float64).eps)
+_K_ROUNDINGS = 2 * N + 3
+"""Roundings in the longest chain of one entry of either form (the Joseph form's triple product
+sums 2 x 19 products per entry, plus the rank-one terms)."""
+
+
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    log_sigma=st.floats(-3.0, 3.0),
+    log_q=st.floats(-8.0, 0.0),
+    log_g=st.floats(-2.0, 2.0),
+    log_scale=st.floats(-3.0, 3.0),
+    log_eps=st.floats(-12.0, 0.0),
+)
+@settings(max_examples=60, deadline=None)
+def test_fast_update_equals_the_readable_lml_update(
+    seed: int, log_sigma: float, log_q: float, log_g: float, log_scale: float, log_eps: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    Q = _random_psd(rng, 10.0**log_q)
+    model = LinearForceModel(
+        G0=rng.normal(size=(M, N)) * 10.0**log_g, Sigma0=_random_psd(rng, 10.0**log_sigma), Q=Q
+    )
+    for s in _near_degenerate_stream(seed, 30, 10.0**log_eps, 10.0**log_scale):
+        y = rng.normal(size=M) * 10.0
+        G, Sigma = model.G.copy(), model.Sigma.copy()  # both sides from the same inputs
+        G_ref, Sigma_ref = lml_update(G, Sigma, model.Q, s, y)
+        model.update_unchecked(s, y)
+        assert np.array_equal(Sigma_ref, Sigma_ref.T)  # symmetric by construction
+        # The fast path evaluates Sigma- - k k' and G - r r_Sigma' (k = Sigma- s / sqrt(c)),
+        # the reference the Joseph form and G + z l': the same quantities reassociated, so they
+        # cannot agree bit for bit. Each entry of either is a sum of at most _K_ROUNDINGS
+        # rounded terms, so the two differ by at most 2 * _K_ROUNDINGS ulps of the sum of the
+        # terms' magnitudes (the forward error bound gamma_k sum|terms| of a sum, once per
+        # side; the Joseph form is stationary in the gain, so the gain's own error enters at
+        # second order only). Measured: below 10 ulps of that magnitude.
+        Sm = Sigma + model.Q
+        c = s @ Sm @ s + 1.0
+        l_abs = np.abs(Sm) @ np.abs(s) / c
+        A_abs = np.eye(N) + np.outer(l_abs, np.abs(s))
+        mag_G = np.abs(G) + np.outer(np.abs(y) + np.abs(G) @ np.abs(s), l_abs)
+        mag_Sigma = A_abs @ np.abs(Sm) @ A_abs.T + np.outer(l_abs, l_abs)
+        tol = 2 * _K_ROUNDINGS * _EPS
+        assert np.all(np.abs(model.G - G_ref) <= tol * mag_G)
+        assert np.all(np.abs(model.Sigma - Sigma_ref) <= tol * mag_Sigma)

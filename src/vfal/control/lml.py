@@ -32,7 +32,8 @@ normalised to 1, so ONE covariance ``Sigma`` (19 x 19) is shared by the six rows
     G <- G + z l';       Sigma <- (I - l s') Sigma- (I - l s')' + l l'   (Joseph form)
 
 O(19^2) per step instead of the O(114^3) of the Kronecker-form filter it equals
-(tests/control/test_lml.py).
+(tests/control/test_lml.py). :func:`lml_update` is this update written as above, on arrays, the
+readable reference; the model's own update below is the fast path, tested against it.
 
 Evaluation (the 125 Hz hot path, where each NumPy call costs microseconds): with the gain
 ``l = Sigma- s / c`` the Joseph form equals ``Sigma- - k k'``, ``k = Sigma- s / sqrt(c)``, and the
@@ -91,6 +92,37 @@ def prior_Sigma(config: LMLConfig) -> FloatArray:
     d[CONTROL] = config.sigma0_control
     d[BIAS] = config.sigma0_bias
     return np.diag(d)
+
+
+def lml_update(
+    G: FloatArray, Sigma: FloatArray, Q: FloatArray, s: FloatArray, y: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """One LML update in the form of the method notes: the readable reference of
+    :meth:`LinearForceModel.update_unchecked` (tests/control/test_lml.py holds the two equal).
+
+    Args:
+        G: (6, 19) model ``[G_p | G_F | G_u | g]`` before the update.
+        Sigma: (19, 19) covariance shared by G's rows, symmetric PSD, in units of the
+            measurement noise.
+        Q: (19, 19) process noise per update, symmetric PSD.
+        s: (19,) state ``[p (6) mm | deg, F (6) N | N m, u (6) mm | deg, 1]`` the wrench
+            ``y`` followed.
+        y: (6,) measured wrench [N | N m] (reaction convention, task frame N).
+
+    Returns:
+        ``(G_new, Sigma_new)``, new arrays (the inputs are not modified): ``G_new`` (6, 19),
+        ``Sigma_new`` (19, 19), exactly symmetric by construction (the Joseph form's two
+        triangles are rounded separately, so it is closed with ``(P + P') / 2``).
+    """
+    Sigma_minus = Sigma + Q
+    z = y - G @ s  # innovation (6,)
+    c = s @ Sigma_minus @ s + 1.0  # innovation scale: the "+1" is the normalised noise
+    l = Sigma_minus @ s / c  # gain (19,)
+    G_new = G + np.outer(z, l)
+    A = np.eye(N_STATE) - np.outer(l, s)
+    P = A @ Sigma_minus @ A.T + np.outer(l, l)  # Joseph form
+    Sigma_new: FloatArray = 0.5 * (P + P.T)
+    return G_new, Sigma_new
 
 
 def _matrix(x: ArrayLike, shape: tuple[int, int], name: str) -> FloatArray:
@@ -218,8 +250,9 @@ class LinearForceModel:
 
     def update_unchecked(self, s: FloatArray, wrench: FloatArray) -> None:
         """:meth:`update` without the input checks, for the 125 Hz hot path: ``s`` (19,) and
-        ``wrench`` (6,) must be finite float64 arrays (the controller guarantees it). See the
-        module docstring for the stacked evaluation."""
+        ``wrench`` (6,) must be finite float64 arrays (the controller guarantees it). The
+        fast path: see the module docstring for the stacked evaluation; :func:`lml_update`
+        is its readable twin, tested equal to it."""
         GS, r, r_Sigma = self._GS, self._r, self._r_Sigma
         np.add(GS, self._QS, out=GS)  # Sigma- = Sigma + Q; the G rows gain exact zeros
         GS.dot(s, r)  # [G s; Sigma- s] (out positional: cheaper to parse than the keyword)
