@@ -624,7 +624,12 @@ class VFALController:
         The products with N's rotation ``R_N`` (entries ``n0..n8``, row-major) and with the
         tool's rotation in N are written out (the arithmetic of :func:`mat_vec`,
         :func:`mat_t_vec` and :func:`mat_mul_tn`, term for term): a call per 3-vector costs
-        more than its nine products."""
+        more than its nine products.
+
+        The readable twin: :func:`vfal.control.insertion_step.insertion_decision` (and its
+        pieces, the blend and the learning pair), the same decision on arrays in the paper's
+        symbols; tests/control/test_insertion_step.py holds the two equal on real insertion
+        cycles. A change here is a change there."""
         n0, n1, n2, n3, n4, n5, n6, n7, n8 = self._N_Rf
         nx, ny, nz = self._N_tf
         # The tool in N: position R_N' (t - t_N), rotation R_rel = R_N' R_tool.
