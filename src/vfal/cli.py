@@ -102,7 +102,7 @@ def run_cmd(
     seed: Annotated[
         int, typer.Option(help="Trial seed: fixes the base motion, the nut and the noise.", min=0)
     ] = 0,
-    lambda_: Annotated[
+    lambda_reg: Annotated[
         float | None,
         typer.Option("--lambda", help="Override lambda of a vision-regularised method.", min=0.0),
     ] = None,
@@ -180,7 +180,7 @@ def run_cmd(
             scn,
             method,
             seed,
-            lambda_reg=lambda_,
+            lambda_reg=lambda_reg,
             estimator=estimator,
             recorder=recorder,
             frame_sinks=sinks,

@@ -405,7 +405,7 @@ class VFALController:
         if new_stage is not stage:
             self._enter(new_stage, now_s, T_tool)
 
-        lam, u = math.nan, None
+        lambda_reg, u = math.nan, None
         last = self._last
         if new_stage in _HELD_STAGES:
             cmd = _Held(last.position_m, last.rotation, _ZERO6_F)
@@ -431,7 +431,9 @@ class VFALController:
                 )
                 self._twist_fb = self._decision_fb
             else:
-                cmd, lam, u = self._force_insert(now_s, tool_p, tool_R, F_tool, fresh_force, lost)
+                cmd, lambda_reg, u = self._force_insert(
+                    now_s, tool_p, tool_R, F_tool, fresh_force, lost
+                )
                 self._decision_twist = cmd.twist
                 self._decision_fb = self._twist_fb
         else:
@@ -453,7 +455,7 @@ class VFALController:
             _new_tuple(
                 StepInfo,
                 (
-                    lam,
+                    lambda_reg,
                     None if u is None else out[18:],
                     self.fins.peak_count,
                     self.stages.retries,
@@ -708,18 +710,18 @@ class VFALController:
         # (the tool is meant to go past it); z is normalised after the solve anyway.
         p_t[2] = p[2] + target_dz_mm + self._insert_step_mm
 
-        lam = self._lambda_reg
+        lambda_reg = self._lambda_reg
         if self._adaptive_lambda and pred is not None:
             hvx, hvy, hvz = pred[2][:3]
             t_exec = now_s + self._execution_lead_s
-            lam = adaptive_lambda(
+            lambda_reg = adaptive_lambda(
                 self.config.adaptive_lambda,
                 math.sqrt(hvx * hvx + hvy * hvy + hvz * hvz),
                 sum(self.filter.position_variance(t_exec).tolist()) / 3.0,
                 self.filter.health(now_s).nis_ema,
             )
         F_exp_z = expected_force_z(F[2], self._delta_n, self._f_max_n)
-        u = self.solver.solve(p, F, F_exp_z, p_t, lam, self._solve_ridge)
+        u = self.solver.solve(p, F, F_exp_z, p_t, lambda_reg, self._solve_ridge)
         u = shape_step_floats(
             u, target_dz_mm, self._insert_step_mm, self._max_lat_mm, self._max_rot_deg
         )
@@ -771,7 +773,7 @@ class VFALController:
         if dz_rel_mm != 0.0:
             v_dz = dz_rel_mm / self._decision_period_mm  # N's z axis is R_N's third column
             twist = (v_ref[0] + n2 * v_dz, v_ref[1] + n5 * v_dz, v_ref[2] + n8 * v_dz, *v_ref[3:])
-        return _new_tuple(_Held, (position, quat_to_mat(quat), twist, quat)), lam, u
+        return _new_tuple(_Held, (position, quat_to_mat(quat), twist, quat)), lambda_reg, u
 
     def _reference_in_N(self, v_ref: Sequence[float]) -> tuple[list[float], float]:
         """The reference twist in N [mm/s | deg/s] and its z step over the decision period

@@ -189,17 +189,17 @@ def method_config(
     if name not in METHODS:
         raise KeyError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
     spec = METHODS[name]
-    method, lam, compensate = spec.method, spec.lambda_reg, spec.compensate_latency
+    method, compensate = spec.method, spec.compensate_latency
     cfg = base if base is not None else ControllerConfig()
     if spec.updates:
         cfg = ControllerConfig.model_validate(_merged(cfg.model_dump(), spec.updates))
-    if lambda_reg is not None:
-        if lam is not None:
-            raise ValueError(f"method {name!r} has no pose regulariser; lambda is fixed at {lam}")
-        lam = lambda_reg
-    insertion = cfg.insertion.model_copy(
-        update={"lambda_reg": lam if lam is not None else cfg.insertion.lambda_reg}
-    )
+    if lambda_reg is not None and spec.lambda_reg is not None:
+        raise ValueError(
+            f"method {name!r} has no pose regulariser; lambda is fixed at {spec.lambda_reg}"
+        )
+    if lambda_reg is None:
+        lambda_reg = spec.lambda_reg if spec.lambda_reg is not None else cfg.insertion.lambda_reg
+    insertion = cfg.insertion.model_copy(update={"lambda_reg": lambda_reg})
     tf: TargetFilterConfig = cfg.target_filter.model_copy(update={"compensate_latency": compensate})
     if overrides:
         method = MethodConfig.model_validate({**method.model_dump(), **overrides})

@@ -4,6 +4,12 @@ sweep killed midway loses at most the trials in flight.
 A line is keyed by (table, method, scenario, seed, lambda); a restarted sweep skips the keys
 already present. A line cut short by a kill (no closing newline, not valid JSON) is dropped
 when the file is opened again.
+
+The one name lambda has: from ``vfal run --lambda`` through ``run_trial(lambda_reg=...)``,
+``method_config(lambda_reg=...)`` and ``InsertionConfig.lambda_reg`` to the solve it is
+``lambda_reg`` (``TrialResult.lambda_reg``, ``StepInfo.lambda_reg``); the results file's
+column stays ``lambda`` (``TrialResult.to_json`` maps it), because existing results files and
+the resume key above read it under that name.
 """
 
 from __future__ import annotations

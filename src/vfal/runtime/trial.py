@@ -83,12 +83,15 @@ def wrench_metrics(
 
 @dataclass
 class TrialResult:
-    """One results line (``vfal run --json`` prints it; ``results.jsonl`` holds one per trial)."""
+    """One results line (``vfal run --json`` prints it; ``results.jsonl`` holds one per trial).
+
+    :meth:`to_json` writes the fields under their names but for ``lambda_reg``, the column
+    ``lambda`` of the results schema (:mod:`vfal.experiments.results`)."""
 
     method: str
     scenario: str
     seed: int
-    lambda_: float | None
+    lambda_reg: float | None
     approached: bool
     inserted: bool
     success: bool
@@ -107,7 +110,7 @@ class TrialResult:
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
-        d["lambda"] = d.pop("lambda_")
+        d["lambda"] = d.pop("lambda_reg")  # the results column (vfal.experiments.results)
         return d
 
 
@@ -304,7 +307,7 @@ def run_trial(
         method=method,
         scenario=scenario.name,
         seed=seed,
-        lambda_=cfg.insertion.lambda_reg,
+        lambda_reg=cfg.insertion.lambda_reg,
         approached=approached,
         inserted=inserted,
         success=inserted,
