@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 from vfal.control.approach_tracker import ApproachTracker, PoseTarget, rate_limited
 from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
+from vfal.control.insertion_step import insertion_params
 from vfal.control.lateral_relief import lateral_relief_velocity
 from vfal.control.lml import LinearForceModel
 from vfal.control.so3 import (
@@ -232,15 +233,13 @@ class VFALController:
         )
         dt = c.control_period_s
         ins = c.insertion
-        self._decision_period_s = c.vision_period_s if m.decide_on_vision else dt
-        scale = self._decision_period_s / dt
-        self._insert_step_mm = ins.insert_speed_m_s * self._decision_period_s * _M_TO_MM
-        # A bound on the lateral lead of the command over the measured pose, not a speed: it
-        # does not scale with the decision period (docs/control.md, "Command shaping").
-        self._max_lat_mm = ins.max_step_lateral_m * _M_TO_MM
-        self._max_rot_deg = (
-            ins.max_step_rotation_rad * scale * _RAD_TO_DEG if ins.control_rotation else 0.0
-        )
+        # The decision's parameters, derived with their reasons where the readable decision
+        # reads them (vfal.control.insertion_step).
+        dp = insertion_params(c)
+        self._decision_period_s = dp.decision_period_s
+        self._insert_step_mm = dp.insert_step_mm
+        self._max_lat_mm = dp.max_lateral_mm
+        self._max_rot_deg = dp.max_rotation_deg
         # Read every cycle (the configuration is frozen): plain attributes.
         self._force_at_vision_rate = m.force_at_vision_rate
         self._jam_recovery = m.jam_recovery
@@ -248,21 +247,14 @@ class VFALController:
         self._decide_on_vision = m.decide_on_vision
         self._learn_online = m.learn_online
         self._adaptive_lambda = m.adaptive_lambda
-        relief = c.lateral_relief
-        self._lateral_relief = (
-            (relief.deadband_n, relief.gain_m_s_per_n) if m.lateral_relief else None
-        )
+        self._lateral_relief = dp.lateral_relief
         self._contact_threshold_n = ins.contact_threshold_n
-        self._f_max_n = ins.f_max_n
-        self._delta_n = ins.delta_n
+        self._f_max_n = dp.f_max_n
+        self._delta_n = dp.delta_n
         self._lambda_reg = ins.lambda_reg
-        self._solve_ridge = ins.solve_ridge
+        self._solve_ridge = dp.solve_ridge
         self._execution_lead_s = c.execution_lead_s
-        # A synchronous decision's velocity term acts for its whole decision period, not one
-        # cycle: the gain is scaled by dt / T_decision so that a decision moves the tool by the
-        # same fraction of its u as one 8 ms decision of the asynchronous loop (docs/control.md,
-        # "Command shaping"; 12 /s held for 50 ms oscillated).
-        self._velocity_gain_per_s = c.contact_velocity_gain_per_s * (dt / self._decision_period_s)
+        self._velocity_gain_per_s = dp.velocity_gain_per_s
         self._velocity_gain_lat = self._velocity_gain_per_s / _M_TO_MM  # [1/s] per mm of u
         self._velocity_gain_rot = self._velocity_gain_per_s / _RAD_TO_DEG  # [1/s] per deg of u
         self._decision_period_mm = self._decision_period_s * _M_TO_MM  # [s mm/m]
@@ -270,11 +262,7 @@ class VFALController:
         self._filter_velocity = m.terminal_velocity is TerminalVelocity.FILTER
         tau = c.terminal_velocity_smoothing_s
         self._twist_a = min(1.0, dt / tau) if tau > 0.0 else None  # None: no low-pass
-        self._blend_b = (
-            min(1.0, self._decision_period_s / c.contact_command_smoothing_s)
-            if c.contact_command_smoothing_s > 0.0
-            else 0.0
-        )
+        self._blend_b = dp.command_blend
         # The learning pair [s (19), wrench (6)] of the model update, filled in place each cycle
         # (the model reads it during the update and keeps nothing).
         self._pair = np.empty(25)

@@ -89,7 +89,7 @@ class InsertionParams(NamedTuple):
 
 def insertion_params(config: ControllerConfig) -> InsertionParams:
     """The decision's parameters from a controller configuration (units in
-    :class:`InsertionParams`; the same derivation as ``VFALController.__init__``)."""
+    :class:`InsertionParams`); ``VFALController`` reads its own from here."""
     ins, m, dt = config.insertion, config.method, config.control_period_s
     T = config.vision_period_s if m.decide_on_vision else dt
     relief = config.lateral_relief
@@ -100,11 +100,16 @@ def insertion_params(config: ControllerConfig) -> InsertionParams:
         axial_floor_n_per_mm=ins.axial_stiffness_floor_n_per_mm,
         decision_period_s=T,
         insert_step_mm=ins.insert_speed_m_s * T * M_TO_MM,
-        # A bound on the command's lateral lead, not a speed: it does not scale with T.
+        # A bound on the lateral lead of the command over the measured pose, not a speed: it
+        # does not scale with the decision period (docs/control.md, "Command shaping").
         max_lateral_mm=ins.max_step_lateral_m * M_TO_MM,
         max_rotation_deg=(
             ins.max_step_rotation_rad * (T / dt) * RAD_TO_DEG if ins.control_rotation else 0.0
         ),
+        # A synchronous decision's velocity term acts for its whole decision period, not one
+        # cycle: the gain is scaled by dt / T so that a decision moves the tool by the same
+        # fraction of its u as one 8 ms decision of the asynchronous loop (docs/control.md,
+        # "Command shaping"; 12 /s held for 50 ms oscillated).
         velocity_gain_per_s=config.contact_velocity_gain_per_s * (dt / T),
         lateral_relief=(relief.deadband_n, relief.gain_m_s_per_n) if m.lateral_relief else None,
         command_blend=(
