@@ -11,6 +11,7 @@ import pytest
 from vfal.control import ControllerConfig, VFALController, method_config
 from vfal.control.config import TerminalVelocity
 from vfal.control.insertion_step import (
+    DEG_TO_RAD,
     HoleEstimate,
     blend_contact_command,
     executed_offset,
@@ -163,13 +164,14 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
         # accumulation length with headroom) that is below tol_u here.
         tol_u = _solve_tolerance(c["G"], d, c["lambda_reg"], params)
         np.testing.assert_allclose(d.u, c["u"], rtol=0.0, atol=tol_u)
-        # Downstream of u everything is linear in it with gains of order one per unit: the
-        # command moves by u in mm (1e-3 m per mm) and deg (1.7e-2 rad per deg; a quaternion
-        # entry by half that), the velocity term by the gain per mm and per deg.
-        np.testing.assert_allclose(position, held.position_m, rtol=0.0, atol=tol_u * 1e-3)
-        np.testing.assert_allclose(quat, held.quat, rtol=0.0, atol=tol_u * 1e-2)
-        g = params.velocity_gain_per_s
-        np.testing.assert_allclose(d.twist_feedback, c["twist_fb"], rtol=0.0, atol=tol_u * g)
+        # Downstream of u everything is linear in it: the command moves by u in mm (1e-3 m per
+        # mm; the blend only shrinks a difference) and deg (pi / 180 rad per deg, a quaternion
+        # entry half that), the velocity term by the gain times the same factors; the 2 covers
+        # R_N spreading a difference's largest entry over up to sqrt(3) components.
+        np.testing.assert_allclose(position, held.position_m, rtol=0.0, atol=2 * tol_u * 1e-3)
+        np.testing.assert_allclose(quat, held.quat, rtol=0.0, atol=2 * tol_u * DEG_TO_RAD)
+        tol_fb = 2 * tol_u * params.velocity_gain_per_s * DEG_TO_RAD  # DEG_TO_RAD > 1e-3
+        np.testing.assert_allclose(d.twist_feedback, c["twist_fb"], rtol=0.0, atol=tol_fb)
         if params.lateral_relief is not None:
             n_relieved += bool(np.hypot(d.F[0], d.F[1]) > params.lateral_relief[0])
         # The learning pair: the state the fresh wrench is paired with, bit for bit.
