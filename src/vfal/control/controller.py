@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 from vfal.control.approach_tracker import ApproachTracker, PoseTarget, rate_limited
 from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
+from vfal.control.insertion_step import insertion_params
 from vfal.control.lateral_relief import lateral_relief_velocity
 from vfal.control.lml import LinearForceModel
 from vfal.control.stages import Event, Stage, StageInputs, StageMachine
@@ -232,15 +233,13 @@ class VFALController:
         )
         dt = c.control_period_s
         ins = c.insertion
-        self._decision_period_s = c.vision_period_s if m.decide_on_vision else dt
-        scale = self._decision_period_s / dt
-        self._insert_step_mm = ins.insert_speed_m_s * self._decision_period_s * _M_TO_MM
-        # A bound on the lateral lead of the command over the measured pose, not a speed: it
-        # does not scale with the decision period (docs/control.md, "Command shaping").
-        self._max_lat_mm = ins.max_step_lateral_m * _M_TO_MM
-        self._max_rot_deg = (
-            ins.max_step_rotation_rad * scale * _RAD_TO_DEG if ins.control_rotation else 0.0
-        )
+        # The decision's parameters, derived with their reasons where the readable decision
+        # reads them (vfal.control.insertion_step).
+        dp = insertion_params(c)
+        self._decision_period_s = dp.decision_period_s
+        self._insert_step_mm = dp.insert_step_mm
+        self._max_lat_mm = dp.max_lateral_mm
+        self._max_rot_deg = dp.max_rotation_deg
         # Read every cycle (the configuration is frozen): plain attributes.
         self._force_at_vision_rate = m.force_at_vision_rate
         self._jam_recovery = m.jam_recovery
@@ -248,21 +247,14 @@ class VFALController:
         self._decide_on_vision = m.decide_on_vision
         self._learn_online = m.learn_online
         self._adaptive_lambda = m.adaptive_lambda
-        relief = c.lateral_relief
-        self._lateral_relief = (
-            (relief.deadband_n, relief.gain_m_s_per_n) if m.lateral_relief else None
-        )
+        self._lateral_relief = dp.lateral_relief
         self._contact_threshold_n = ins.contact_threshold_n
-        self._f_max_n = ins.f_max_n
-        self._delta_n = ins.delta_n
+        self._f_max_n = dp.f_max_n
+        self._delta_n = dp.delta_n
         self._lambda_reg = ins.lambda_reg
-        self._solve_ridge = ins.solve_ridge
+        self._solve_ridge = dp.solve_ridge
         self._execution_lead_s = c.execution_lead_s
-        # A synchronous decision's velocity term acts for its whole decision period, not one
-        # cycle: the gain is scaled by dt / T_decision so that a decision moves the tool by the
-        # same fraction of its u as one 8 ms decision of the asynchronous loop (docs/control.md,
-        # "Command shaping"; 12 /s held for 50 ms oscillated).
-        self._velocity_gain_per_s = c.contact_velocity_gain_per_s * (dt / self._decision_period_s)
+        self._velocity_gain_per_s = dp.velocity_gain_per_s
         self._velocity_gain_lat = self._velocity_gain_per_s / _M_TO_MM  # [1/s] per mm of u
         self._velocity_gain_rot = self._velocity_gain_per_s / _RAD_TO_DEG  # [1/s] per deg of u
         self._decision_period_mm = self._decision_period_s * _M_TO_MM  # [s mm/m]
@@ -270,11 +262,7 @@ class VFALController:
         self._filter_velocity = m.terminal_velocity is TerminalVelocity.FILTER
         tau = c.terminal_velocity_smoothing_s
         self._twist_a = min(1.0, dt / tau) if tau > 0.0 else None  # None: no low-pass
-        self._blend_b = (
-            min(1.0, self._decision_period_s / c.contact_command_smoothing_s)
-            if c.contact_command_smoothing_s > 0.0
-            else 0.0
-        )
+        self._blend_b = dp.command_blend
         # The learning pair [s (19), wrench (6)] of the model update, filled in place each cycle
         # (the model reads it during the update and keeps nothing).
         self._pair = np.empty(25)
@@ -416,7 +404,7 @@ class VFALController:
         if new_stage is not stage:
             self._enter(new_stage, now_s, T_tool)
 
-        lam, u = math.nan, None
+        lambda_reg, u = math.nan, None
         last = self._last
         if new_stage in _HELD_STAGES:
             cmd = _Held(last.position_m, last.rotation, _ZERO6_F)
@@ -442,7 +430,9 @@ class VFALController:
                 )
                 self._twist_fb = self._decision_fb
             else:
-                cmd, lam, u = self._force_insert(now_s, tool_p, tool_R, F_tool, fresh_force, lost)
+                cmd, lambda_reg, u = self._force_insert(
+                    now_s, tool_p, tool_R, F_tool, fresh_force, lost
+                )
                 self._decision_twist = cmd.twist
                 self._decision_fb = self._twist_fb
         else:
@@ -464,7 +454,7 @@ class VFALController:
             _new_tuple(
                 StepInfo,
                 (
-                    lam,
+                    lambda_reg,
                     None if u is None else out[18:],
                     self.fins.peak_count,
                     self.stages.retries,
@@ -635,7 +625,12 @@ class VFALController:
         The products with N's rotation ``R_N`` (entries ``n0..n8``, row-major) and with the
         tool's rotation in N are written out (the arithmetic of :func:`mat_vec`,
         :func:`mat_t_vec` and :func:`mat_mul_tn`, term for term): a call per 3-vector costs
-        more than its nine products."""
+        more than its nine products.
+
+        The readable twin: :func:`vfal.control.insertion_step.insertion_decision` (and its
+        pieces, the blend and the learning pair), the same decision on arrays in the paper's
+        symbols; tests/control/test_insertion_step.py holds the two equal on real insertion
+        cycles. A change here is a change there."""
         n0, n1, n2, n3, n4, n5, n6, n7, n8 = self._N_Rf
         nx, ny, nz = self._N_tf
         # The tool in N: position R_N' (t - t_N), rotation R_rel = R_N' R_tool.
@@ -714,18 +709,18 @@ class VFALController:
         # (the tool is meant to go past it); z is normalised after the solve anyway.
         p_t[2] = p[2] + target_dz_mm + self._insert_step_mm
 
-        lam = self._lambda_reg
+        lambda_reg = self._lambda_reg
         if self._adaptive_lambda and pred is not None:
             hvx, hvy, hvz = pred[2][:3]
             t_exec = now_s + self._execution_lead_s
-            lam = adaptive_lambda(
+            lambda_reg = adaptive_lambda(
                 self.config.adaptive_lambda,
                 math.sqrt(hvx * hvx + hvy * hvy + hvz * hvz),
                 sum(self.filter.position_variance(t_exec).tolist()) / 3.0,
                 self.filter.health(now_s).nis_ema,
             )
         F_exp_z = expected_force_z(F[2], self._delta_n, self._f_max_n)
-        u = self.solver.solve(p, F, F_exp_z, p_t, lam, self._solve_ridge)
+        u = self.solver.solve(p, F, F_exp_z, p_t, lambda_reg, self._solve_ridge)
         u = shape_step_floats(
             u, target_dz_mm, self._insert_step_mm, self._max_lat_mm, self._max_rot_deg
         )
@@ -777,7 +772,7 @@ class VFALController:
         if dz_rel_mm != 0.0:
             v_dz = dz_rel_mm / self._decision_period_mm  # N's z axis is R_N's third column
             twist = (v_ref[0] + n2 * v_dz, v_ref[1] + n5 * v_dz, v_ref[2] + n8 * v_dz, *v_ref[3:])
-        return _new_tuple(_Held, (position, quat_to_mat(quat), twist, quat)), lam, u
+        return _new_tuple(_Held, (position, quat_to_mat(quat), twist, quat)), lambda_reg, u
 
     def _reference_in_N(self, v_ref: Sequence[float]) -> tuple[list[float], float]:
         """The reference twist in N [mm/s | deg/s] and its z step over the decision period
