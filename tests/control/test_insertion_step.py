@@ -20,8 +20,8 @@ from vfal.control.insertion_step import (
     learning_state,
     reference_in_task_frame,
 )
-from vfal.control.so3 import mat_to_quat
 from vfal.spatial import Pose
+from vfal.spatial.so3 import mat_to_quat
 
 from .synthetic_cell import SyntheticCell, run_closed_loop
 

@@ -18,7 +18,7 @@ convention):
   paper) plus the insertion speed the z step asks for relative to it; beside it the velocity
   term of the control (``u`` over the decision time) and the lateral relief.
 
-Frames and the rounding: rotations are composed with :mod:`vfal.control.so3` in the same order
+Frames and the rounding: rotations are composed with :mod:`vfal.spatial.so3` in the same order
 as the fast path (quaternions where it holds quaternions), so every piece but the eq. 2 solve
 is bit for bit the fast path's; the solve's two evaluations (closed form here, a cached or
 reformulated one there) agree to roundoff.
@@ -34,7 +34,9 @@ from numpy.typing import NDArray
 
 from vfal.control.config import ControllerConfig
 from vfal.control.lateral_relief import lateral_relief_velocity
-from vfal.control.so3 import (
+from vfal.control.vision_regularised import expected_force, shape_step, solve_control
+from vfal.spatial import Pose
+from vfal.spatial.so3 import (
     Mat3,
     Quat,
     log3,
@@ -47,8 +49,6 @@ from vfal.control.so3 import (
     quat_mul,
     quat_mul_conj,
 )
-from vfal.control.vision_regularised import expected_force, shape_step, solve_control
-from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
 
