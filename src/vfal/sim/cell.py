@@ -337,13 +337,15 @@ class SimCell:
         return self._steps * self.dt_s
 
     def now_s(self) -> float:
-        return self.time_s
+        return self._steps * self.dt_s  # time_s
 
     def sleep_until(self, t_s: float) -> None:
         """Advances the physics to ``t_s`` in inner periods."""
         if not math.isfinite(t_s):
             raise ValueError(f"sleep_until: t_s must be finite, got {t_s}")
-        while self.time_s + 0.5 * self.inner_s <= t_s:
+        # (time_s written out: the property's call costs more than its product, every period)
+        half, dt = 0.5 * self.inner_s, self.dt_s
+        while self._steps * dt + half <= t_s:
             self._tick()
 
     # -- the inner update ------------------------------------------------------------------
@@ -384,19 +386,20 @@ class SimCell:
         if not self._fins_idle:
             self._fin_axes_in_site()
         self._payload_terms()
-        clock = time.perf_counter
+        clock, step, nstep = time.perf_counter, mujoco.mj_step, self.n_substeps
+        sample = self.ft._sample
         for _ in range(self.n_samples):
             t0 = clock()
-            mujoco.mj_step(m, d, nstep=self.n_substeps)
+            step(m, d, nstep=nstep)
             self.physics_wall_s += clock() - t0
-            self._steps += self.n_substeps
+            self._steps += nstep
             if d.ncon:
                 # (d.contact holds the ncon active contacts; min over Python floats: a
                 # fraction of the cost of NumPy's reduction on a dozen values, the same value.)
                 pen = -min(d.contact.dist.tolist())
                 if pen > self.max_penetration_m:
                     self.max_penetration_m = pen
-            self.ft._sample()
+            sample()
         self._check_ejection()
 
     def _tip_from_hole(self) -> tuple[list[float], float, float, float]:

@@ -33,7 +33,7 @@ class SimWrenchSensor:
         self._pending: deque[tuple[float, Wrench]] = deque()  # (available at [s], sample)
         self._bias = np.zeros(6)
         self._zero = np.zeros(6)
-        self._raw: deque[list[float]] = deque(maxlen=25)  # raw samples, as Python floats
+        self._raw: deque[tuple[float, ...]] = deque(maxlen=25)  # raw samples, Python floats
         self._delay_s = float(cfg.delay_s)
 
     @property
@@ -63,7 +63,7 @@ class SimWrenchSensor:
 
     def _sample(self) -> None:
         cell = self._cell
-        t = cell.time_s
+        t = cell._steps * cell.dt_s  # cell.time_s, without the property's call
         i = self._noise_i
         if i >= NOISE_BLOCK:
             self._refill_noise()
@@ -80,7 +80,7 @@ class SimWrenchSensor:
         r0, r1, r2 = w0 + b0 + n0, w1 + b1 + n1, w2 + b2 + n2
         r3, r4, r5 = w3 + b3 + n3, w4 + b4 + n4, w5 + b5 + n5
         self._noise_i = i + 1
-        self._raw.append([r0, r1, r2, r3, r4, r5])
+        self._raw.append((r0, r1, r2, r3, r4, r5))
         z0, z1, z2, z3, z4, z5 = self._zero_list
         reading = np.array([r0 - z0, r1 - z1, r2 - z2, r3 - z3, r4 - z4, r5 - z5])
         self._pending.append((t + self._delay_s, wrench_from_array(t, reading)))

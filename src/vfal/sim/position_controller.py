@@ -74,6 +74,7 @@ ON_FILTER_RAD_S = 1e-5  # and this [rad/s]
 SATURATE_MIN_RESPONSE_S = 0.15
 TRUST_STEP_RAD = 1e-3  # largest one-step IK update accepted without re-checking [rad]
 _RUCKIG_OK = (Result.Working, Result.Finished)  # (built once: pybind11 enum lookups are slow)
+_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
 
 
 def _inv_spd(A: FloatArray) -> FloatArray:
@@ -286,7 +287,10 @@ class ReferenceFilter:
             A_inv = _inv_spd(J @ Jt + self._reg_ik)
         # The same damped pseudo-inverse maps the terminal twist to joint rates (the 1 mm
         # damping changes them by (1 mm / sigma)^2 ~ 1e-5 relative away from singularities).
-        qd = Jt.dot(A_inv.dot(np.asarray(twist_world, float)))
+        tw = twist_world
+        if not (type(tw) is np.ndarray and tw.dtype is _F64):  # (the robot's are, every cycle)
+            tw = np.asarray(tw, dtype=np.float64)
+        qd = Jt.dot(A_inv.dot(tw))
         self.q_target = q_new
         self.qd_target = _clip(qd, self._neg_v_max, self.v_max)
         return True

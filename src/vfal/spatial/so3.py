@@ -48,6 +48,7 @@ _SMALL_ANGLE_RAD = 1e-6
 _NEAR_PI_RAD = math.pi - 1e-3
 """Above this angle the axis is taken from the symmetric part (the antisymmetric one, ~2 sin
 theta, has too few significant digits left)."""
+_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
 
 
 def exp3(x: float, y: float, z: float) -> Mat3:
@@ -294,7 +295,9 @@ def rotation_log_floats(R: FloatArray) -> tuple[float, float, float]:
     """:func:`rotation_log` as three Python floats (the same numbers)."""
     # One conversion to Python floats: indexing a NumPy matrix nine times costs more than the
     # arithmetic (the same IEEE operations either way, so the result is unchanged).
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = np.asarray(R, dtype=np.float64).ravel().tolist()
+    # (A float64 array as it is: np.asarray's dtype handling costs more than the check.)
+    M = R if type(R) is np.ndarray and R.dtype is _F64 else np.asarray(R, dtype=np.float64)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = M.ravel().tolist()
     cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
     cos_t = min(1.0, max(-1.0, cos_t))
     w0, w1, w2 = r21 - r12, r02 - r20, r10 - r01
