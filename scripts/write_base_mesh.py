@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vfal.perception.cad_mesh import write_box_mesh
-from vfal.perception.sim_model import cad_model_from_body
+from vfal.runtime.sim_perception import sim_base_cad_model
 from vfal.scenario import load_scenario
 from vfal.sim.cell import SimCell
 
@@ -28,7 +28,7 @@ def main() -> None:
     ap.add_argument("--out", required=True, help="Mesh file to write (.stl, .obj or .ply).")
     args = ap.parse_args()
     cell = SimCell(load_scenario(args.scenario), seed=0)
-    cad = cad_model_from_body(cell.model)
+    cad = sim_base_cad_model(cell.model)
     path = write_box_mesh(cad.boxes, args.out)
     T = cad.T_object_hole
     rpy = Rotation.from_matrix(T.rotation).as_euler("xyz", degrees=True)

@@ -32,9 +32,9 @@ from vfal.scenario import Scenario
 from vfal.sim.base_motion import BaseDrive
 from vfal.sim.ft_sensor import SimWrenchSensor
 from vfal.sim.kinematics import MujocoKinematics, kinematics_model
-from vfal.sim.mjcf import MM, OCCLUDER_PARKED_M, build_mjcf
+from vfal.sim.mjcf import MM, OCCLUDER_PARKED_M, build_mjcf, draw_scenario_nut
 from vfal.sim.position_controller import ReferenceFilter
-from vfal.sim.pushnut import FinForce, Pushnut, draw_nut_params
+from vfal.sim.pushnut import FinForce, Pushnut
 from vfal.sim.robot import SimRobot
 from vfal.sim.stability import check_step
 from vfal.sim.textures import tag_texture_png
@@ -255,26 +255,7 @@ class SimCell:
         # The real-cell vision errors (vfal.perception.vision_errors), after it for the same
         # reason: a scenario without them draws what it drew before.
         self.rng_vision_errors = np.random.default_rng(rng.integers(2**63))
-        nut, hole = scn.nut, scn.hole
-        geo = self.geometry
-        self.pushnut = Pushnut(
-            draw_nut_params(
-                rng_nut,
-                fin_offsets_m=geo.fin_offsets_m,
-                cone_length_m=nut.fin_cone_length_mm * MM,
-                core_radius_m=nut.core_radius_mm * MM,
-                fin_radius_m=nut.fin_radius_mm * MM,
-                hole_radius_m=geo.hole_radius_m,
-                panel_thickness_m=hole.panel_thickness_mm * MM,
-                peak_force_n=(nut.fin_peak_force_n.low, nut.fin_peak_force_n.high),
-                friction_force_n=(nut.fin_friction_force_n.low, nut.fin_friction_force_n.high),
-                fold_margin_m=(nut.fin_fold_margin_mm.low * MM, nut.fin_fold_margin_mm.high * MM),
-                retention_force_n=(nut.retention_force_n.low, nut.retention_force_n.high),
-                jam_stiffness_n_m=nut.jam_stiffness_n_mm / MM,
-                lateral_release_force_n=nut.lateral_release_force_n,
-                head_depth_m=geo.head_depth_m,
-            )
-        )
+        self.pushnut = Pushnut(draw_scenario_nut(scn, self.geometry, rng_nut))
         self.drive = BaseDrive(scn.base, len(self.a_base_p), rng_base)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from vfal.kinematics.chain import ArmSpec
 from vfal.scenario import Scenario
+from vfal.sim.pushnut import NutParams, draw_nut_params
 from vfal.spatial import Pose
 from vfal.spatial.so3 import mat_to_quat, quat_exp, quat_mul
 
@@ -108,6 +109,29 @@ def cell_geometry(scn: Scenario, arm: ArmSpec) -> CellGeometry:
         head_depth_m=head_depth,
         fin_offsets_m=fin_offsets,
         base_joint_axes=axes,
+    )
+
+
+def draw_scenario_nut(scn: Scenario, geo: CellGeometry, rng: np.random.Generator) -> NutParams:
+    """One nut of the scenario for the fin model: its per-trial figures (peak, friction, fold
+    margin, retention) drawn from ``rng`` within the scenario's ranges, its geometry from
+    ``geo``. The simulated cell and the fakes' contact plant draw their nuts with it."""
+    nut, hole = scn.nut, scn.hole
+    return draw_nut_params(
+        rng,
+        fin_offsets_m=geo.fin_offsets_m,
+        cone_length_m=nut.fin_cone_length_mm * MM,
+        core_radius_m=nut.core_radius_mm * MM,
+        fin_radius_m=nut.fin_radius_mm * MM,
+        hole_radius_m=geo.hole_radius_m,
+        panel_thickness_m=hole.panel_thickness_mm * MM,
+        peak_force_n=(nut.fin_peak_force_n.low, nut.fin_peak_force_n.high),
+        friction_force_n=(nut.fin_friction_force_n.low, nut.fin_friction_force_n.high),
+        fold_margin_m=(nut.fin_fold_margin_mm.low * MM, nut.fin_fold_margin_mm.high * MM),
+        retention_force_n=(nut.retention_force_n.low, nut.retention_force_n.high),
+        jam_stiffness_n_m=nut.jam_stiffness_n_mm / MM,
+        lateral_release_force_n=nut.lateral_release_force_n,
+        head_depth_m=geo.head_depth_m,
     )
 
 

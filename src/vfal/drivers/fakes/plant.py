@@ -54,8 +54,8 @@ from vfal.drivers.camera.recording import read_recording
 from vfal.drivers.ft.mounting import SensorMounting
 from vfal.kinematics import load_crx10ia_l
 from vfal.scenario import Scenario, load_scenario
-from vfal.sim.mjcf import cell_geometry
-from vfal.sim.pushnut import NutParams, Pushnut, draw_nut_params
+from vfal.sim.mjcf import cell_geometry, draw_scenario_nut
+from vfal.sim.pushnut import NutParams, Pushnut
 from vfal.spatial import Pose
 
 FloatArray = NDArray[np.float64]
@@ -133,24 +133,8 @@ def plant_config(scenario: Scenario, T_base_hole: Pose) -> PlantConfig:
 
 def scenario_nut(scenario: Scenario, seed: int) -> NutParams:
     """One nut of ``scenario``, drawn from ``seed`` as the simulator draws a trial's."""
-    nut, hole = scenario.nut, scenario.hole
     geo = cell_geometry(scenario, load_crx10ia_l())
-    return draw_nut_params(
-        np.random.default_rng(seed),
-        fin_offsets_m=geo.fin_offsets_m,
-        cone_length_m=nut.fin_cone_length_mm * _MM,
-        core_radius_m=nut.core_radius_mm * _MM,
-        fin_radius_m=nut.fin_radius_mm * _MM,
-        hole_radius_m=geo.hole_radius_m,
-        panel_thickness_m=hole.panel_thickness_mm * _MM,
-        peak_force_n=(nut.fin_peak_force_n.low, nut.fin_peak_force_n.high),
-        friction_force_n=(nut.fin_friction_force_n.low, nut.fin_friction_force_n.high),
-        fold_margin_m=(nut.fin_fold_margin_mm.low * _MM, nut.fin_fold_margin_mm.high * _MM),
-        retention_force_n=(nut.retention_force_n.low, nut.retention_force_n.high),
-        jam_stiffness_n_m=nut.jam_stiffness_n_mm / _MM,
-        lateral_release_force_n=nut.lateral_release_force_n,
-        head_depth_m=geo.head_depth_m,
-    )
+    return draw_scenario_nut(scenario, geo, np.random.default_rng(seed))
 
 
 class ContactPlant:
