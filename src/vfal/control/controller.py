@@ -49,7 +49,13 @@ from numpy.typing import NDArray
 from vfal.control.approach_tracker import ApproachTracker, PoseTarget, rate_limited
 from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
-from vfal.control.insertion_step import insertion_params
+from vfal.control.insertion_step import (
+    DEG_TO_RAD,
+    M_TO_MM,
+    MM_TO_M,
+    RAD_TO_DEG,
+    insertion_params,
+)
 from vfal.control.lateral_relief import lateral_relief_velocity
 from vfal.control.lml import LinearForceModel
 from vfal.control.stages import Event, Stage, StageInputs, StageMachine
@@ -86,10 +92,6 @@ from vfal.spatial.so3 import (
 
 FloatArray = NDArray[np.float64]
 
-_M_TO_MM = 1000.0
-_RAD_TO_DEG = 180.0 / math.pi
-_MM_TO_M = 1.0 / _M_TO_MM
-_DEG_TO_RAD = 1.0 / _RAD_TO_DEG
 _ZERO6 = np.zeros(6)
 _ZERO6.setflags(write=False)
 _ZERO6_F = (0.0,) * 6
@@ -119,12 +121,12 @@ def _pose_in_N(RN: Mat3, d_base_m: Vec3, rotvec_rad: Vec3) -> list[float]:
     ex, ey, ez = d_base_m
     rx, ry, rz = rotvec_rad
     return [
-        (n0 * ex + n3 * ey + n6 * ez) * _M_TO_MM,
-        (n1 * ex + n4 * ey + n7 * ez) * _M_TO_MM,
-        (n2 * ex + n5 * ey + n8 * ez) * _M_TO_MM,
-        rx * _RAD_TO_DEG,
-        ry * _RAD_TO_DEG,
-        rz * _RAD_TO_DEG,
+        (n0 * ex + n3 * ey + n6 * ez) * M_TO_MM,
+        (n1 * ex + n4 * ey + n7 * ez) * M_TO_MM,
+        (n2 * ex + n5 * ey + n8 * ez) * M_TO_MM,
+        rx * RAD_TO_DEG,
+        ry * RAD_TO_DEG,
+        rz * RAD_TO_DEG,
     ]
 
 
@@ -255,9 +257,9 @@ class VFALController:
         self._solve_ridge = dp.solve_ridge
         self._execution_lead_s = c.execution_lead_s
         self._velocity_gain_per_s = dp.velocity_gain_per_s
-        self._velocity_gain_lat = self._velocity_gain_per_s / _M_TO_MM  # [1/s] per mm of u
-        self._velocity_gain_rot = self._velocity_gain_per_s / _RAD_TO_DEG  # [1/s] per deg of u
-        self._decision_period_mm = self._decision_period_s * _M_TO_MM  # [s mm/m]
+        self._velocity_gain_lat = self._velocity_gain_per_s / M_TO_MM  # [1/s] per mm of u
+        self._velocity_gain_rot = self._velocity_gain_per_s / RAD_TO_DEG  # [1/s] per deg of u
+        self._decision_period_mm = self._decision_period_s * M_TO_MM  # [s mm/m]
         self._learn_u_accum = m.learn_online and not c.learn_executed_offset
         self._filter_velocity = m.terminal_velocity is TerminalVelocity.FILTER
         tau = c.terminal_velocity_smoothing_s
@@ -730,14 +732,14 @@ class VFALController:
             self._u_accum = [a0 + u0, a1 + u1, a2 + u2, a3 + u3, a4 + u4, a5 + u5]
 
         # The command N * pose(p + u): position t_N + R_N (p + u) / 1000.
-        qx, qy, qz = (p[0] + u0) * _MM_TO_M, (p[1] + u1) * _MM_TO_M, (p[2] + u2) * _MM_TO_M
+        qx, qy, qz = (p[0] + u0) * MM_TO_M, (p[1] + u1) * MM_TO_M, (p[2] + u2) * MM_TO_M
         position: Sequence[float] = (
             nx + (n0 * qx + n1 * qy + n2 * qz),
             ny + (n3 * qx + n4 * qy + n5 * qz),
             nz + (n6 * qx + n7 * qy + n8 * qz),
         )
         q_rel = quat_exp(
-            (p[3] + u3) * _DEG_TO_RAD, (p[4] + u4) * _DEG_TO_RAD, (p[5] + u5) * _DEG_TO_RAD
+            (p[3] + u3) * DEG_TO_RAD, (p[4] + u4) * DEG_TO_RAD, (p[5] + u5) * DEG_TO_RAD
         )
         T_dec = self._decision_period_s
         position, quat = self._blend_contact_command(position, quat_mul(self._N_q, q_rel), T_dec)
@@ -782,10 +784,10 @@ class VFALController:
             RN = self._N_Rf
             vx, vy, vz = mat_t_vec(RN, v_ref[0], v_ref[1], v_ref[2])
             wx, wy, wz = mat_t_vec(RN, v_ref[3], v_ref[4], v_ref[5])
-            self._v_ref_n = [vx * _M_TO_MM, vy * _M_TO_MM, vz * _M_TO_MM]
-            self._v_ref_n += [wx * _RAD_TO_DEG, wy * _RAD_TO_DEG, wz * _RAD_TO_DEG]
+            self._v_ref_n = [vx * M_TO_MM, vy * M_TO_MM, vz * M_TO_MM]
+            self._v_ref_n += [wx * RAD_TO_DEG, wy * RAD_TO_DEG, wz * RAD_TO_DEG]
             # The z step's rate: N's z axis is RN's third column, so it is vz.
-            self._v_ref_dz_mm = vz * (self._decision_period_s * _M_TO_MM)
+            self._v_ref_dz_mm = vz * (self._decision_period_s * M_TO_MM)
             self._v_ref_of, self._v_ref_N = v_ref, RN
         return self._v_ref_n, self._v_ref_dz_mm
 
