@@ -91,6 +91,9 @@ def test_a_replay_session_with_the_plant_ends_seated_with_every_fin_peak(tmp_pat
     assert s["corridor_peak_mm"] < 10.0  # inside the corridor throughout
 
 
+# A 45 s stream: the longest of the real-time tests, and the most exposed to a host that
+# stalls the fake for 0.1 s (a controller fault ends the session); with the slow tests.
+@pytest.mark.slow
 def test_duration_repeats_the_task_until_the_time_is_up(tmp_path: Path) -> None:
     with plant_cell(tmp_path, 90.0) as (cell, fake):
         code, s, out = robot("--cell", str(cell), "--duration-s", "45", "--json")
