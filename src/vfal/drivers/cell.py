@@ -389,6 +389,11 @@ class RuntimeSection(BaseModel):
         fifo_priority: SCHED_FIFO priority [1, 99] (``priority: fifo``).
         nice: Nice value [-20, 19] (``priority: nice``, or ``fifo`` refused).
         cpus: CPUs the session's threads may run on (unset: all).
+        streaming: Where the Stream Motion client (its replies to the controller, IK and
+            tracker) runs: ``thread``, a thread of the session's process, sharing the
+            interpreter lock with the control loop and vision; ``process``, a child process
+            exchanging targets and state with the loop through shared memory, with its own
+            lock, the same ``priority`` and ``gc`` (vfal.runtime.stream_process).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -402,6 +407,7 @@ class RuntimeSection(BaseModel):
     fifo_priority: int = 50
     nice: int = -10
     cpus: tuple[int, ...] | None = Field(default=None, min_length=1)
+    streaming: Literal["thread", "process"] = "thread"
 
     @field_validator("fifo_priority")
     @classmethod

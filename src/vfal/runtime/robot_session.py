@@ -65,6 +65,7 @@ from vfal.runtime.preflight import (
     run_check,
 )
 from vfal.runtime.realtime import RealtimeLoop
+from vfal.runtime.stream_process import ChildLayout, StreamMotionProcess
 from vfal.runtime.vision_worker import SyntheticHoleCamera, TargetEstimator, VisionWorker
 from vfal.runtime.watchdog import FAULT_REASONS, StopReason, WatchdogConfig
 from vfal.safety import SafetyLayer, SafetyState
@@ -87,6 +88,10 @@ SETTLE_EXTRA_CYCLES = 5
 
 GIL_SWITCH_INTERVAL_S = 0.0005
 """The session's threads share one interpreter; the default 5 ms GIL slice is most of a cycle."""
+
+
+Streaming = StreamMotionClient | StreamMotionProcess
+"""The Stream Motion client in the session's process, or in its own (``runtime.streaming``)."""
 
 
 class SessionRefused(RuntimeError):
@@ -141,7 +146,7 @@ class SessionSummary:
         return {k: v for k, v in self.__dict__.items()}
 
 
-def _limits_json(client: StreamMotionClient) -> dict[str, Any]:
+def _limits_json(client: Streaming) -> dict[str, Any]:
     assert client.limits is not None and client.capability is not None
     j = client.limits.joints
     return {
@@ -304,6 +309,7 @@ class RobotSession:
         self.summary.layout = {
             "gc": rt.gc,
             "priority": rt.priority,
+            "streaming": rt.streaming,
             "applied": sched.applied,
             "notes": sched.notes,
         }
@@ -311,7 +317,7 @@ class RobotSession:
         # collector runs only in the control cycle's idle time.
         self._collector = IdleCollector(self.clock).start() if rt.gc == "idle" else None
         rmi: RMIClient | None = None
-        client = self._client()
+        client = self._client(streaming=rt.streaming)
         netft: NetFTSensor | None = None
         vision: VisionWorker | ExternalVision | None = None
         try:
@@ -352,7 +358,9 @@ class RobotSession:
 
     # ----------------------------------------------------------------- steps
 
-    def _client(self, reply_timeout_s: float | None = None) -> StreamMotionClient:
+    def _client(self, reply_timeout_s: float | None = None, streaming: str = "thread") -> Streaming:
+        """The session's client (``streaming``: ``thread`` in this process, ``process`` in a
+        child with the cell's scheduling and collector); the dry run's is in this process."""
         cfg = self.cell.controller.stream_motion(
             request_force=self.cell.ft.source == "stream_motion"
         )
@@ -362,7 +370,18 @@ class RobotSession:
         if reply_timeout_s is not None:
             update["reply_timeout_s"] = reply_timeout_s
         cfg = cfg.model_copy(update=update)
-        return StreamMotionClient(cfg, self.chain, self.clock)
+        if streaming == "thread":
+            return StreamMotionClient(cfg, self.chain, self.clock)
+        rt = self.cell.runtime
+        layout = ChildLayout(
+            priority=rt.priority,
+            fifo_priority=rt.fifo_priority,
+            nice=rt.nice,
+            cpus=rt.cpus,
+            gc=rt.gc,
+            switch_interval_s=GIL_SWITCH_INTERVAL_S,
+        )
+        return StreamMotionProcess(cfg, self.chain, self.clock, layout)
 
     def _launch_program(self) -> RMIClient | None:
         ctrl = self.cell.controller
@@ -386,14 +405,16 @@ class RobotSession:
         except RMIError:
             pass  # best effort: the program waits at IBGN and moves nothing
 
-    def _connect(self, client: StreamMotionClient) -> None:
+    def _connect(self, client: Streaming) -> None:
         try:
             client.connect()
         except StreamMotionError as e:
             raise SessionRefused(f"Stream Motion: {e}") from e
+        if isinstance(client, StreamMotionProcess) and self.summary.layout is not None:
+            self.summary.layout["streaming_notes"] = client.child_notes
         self._read_limits(client)
 
-    def _read_limits(self, client: StreamMotionClient) -> None:
+    def _read_limits(self, client: Streaming) -> None:
         s = self.summary
         s.control_period_s = client.control_period_s
         assert client.capability is not None
@@ -401,7 +422,7 @@ class RobotSession:
         s.limits = _limits_json(client)
         self.log(f"Stream Motion at {s.controller}: version {pk.PROTOCOL_VERSION}, limits read")
 
-    def _start(self, client: StreamMotionClient) -> None:
+    def _start(self, client: Streaming) -> None:
         inner = self.controller.inner
         if not isinstance(inner, VFALController):
             pass
@@ -416,7 +437,7 @@ class RobotSession:
             raise SessionRefused(f"Stream Motion: {e}") from e
 
     def _wrench_source(
-        self, client: StreamMotionClient
+        self, client: Streaming
     ) -> tuple[StreamMotionWrenchSource | NetFTSensor, NetFTSensor | None]:
         ft = self.cell.ft
         if ft.source == "stream_motion":
@@ -508,7 +529,7 @@ class RobotSession:
 
     def _task(
         self,
-        client: StreamMotionClient,
+        client: Streaming,
         source: StreamMotionWrenchSource | NetFTSensor,
         vision: VisionWorker | ExternalVision,
         seconds: float,
@@ -562,9 +583,7 @@ class RobotSession:
             return StopReason.TASK_FAILED
         return None
 
-    def _finish(
-        self, client: StreamMotionClient, vision: VisionWorker | ExternalVision | None
-    ) -> None:
+    def _finish(self, client: Streaming, vision: VisionWorker | ExternalVision | None) -> None:
         s = self.summary
         st = client.stats
         s.packets_sent, s.packets_received = st.packets_sent, st.packets_received

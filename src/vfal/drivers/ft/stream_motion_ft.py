@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
-from vfal.drivers.fanuc.stream_motion.client import StreamMotionClient
+from typing import Protocol
+
+from vfal.drivers.fanuc.stream_motion.client import ForceSample
 from vfal.drivers.ft.base import BiasedWrenchBuffer, FloatArray
 from vfal.drivers.ft.mounting import SensorMounting
 from vfal.spatial import Wrench
+
+
+class ForceSampleSource(Protocol):
+    """What the wrench source reads: the Stream Motion client, in this process or another."""
+
+    @property
+    def control_period_s(self) -> float: ...
+
+    def take_force_samples(self) -> list[ForceSample]: ...
 
 
 class StreamMotionWrenchSource:
@@ -17,7 +28,7 @@ class StreamMotionWrenchSource:
     """
 
     def __init__(
-        self, client: StreamMotionClient, mounting: SensorMounting, zero_window: int = 25
+        self, client: ForceSampleSource, mounting: SensorMounting, zero_window: int = 25
     ) -> None:
         self._client = client
         self._buffer = BiasedWrenchBuffer(mounting, zero_window)
