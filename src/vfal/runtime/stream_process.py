@@ -443,14 +443,17 @@ def _serve(
                     )
                 )
             elif msg == "start":
+                if collector is not None:
+                    # The setup's objects collected and frozen, automatic collection off,
+                    # before the first status must be answered (a full collection takes tens
+                    # of milliseconds under load: MOTN-603 at start_move 3).
+                    collector.start()
                 try:
                     client.start()
                 except Exception as e:
                     conn.send(("error", _picklable(e)))
                     continue
                 _write_state(child.buf, seg, client, 0)
-                if collector is not None:
-                    collector.start()  # the setup's objects frozen, automatic collection off
                 child.start_threads()
                 conn.send(("ok", None))
             elif msg == "view":
