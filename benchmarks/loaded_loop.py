@@ -9,14 +9,19 @@ Layouts (``--layouts``, comma-separated):
     nice       gc auto, nice -10
     fifo       gc auto, SCHED_FIFO 50 (refused by the host: falls back to nice, noted)
     gc+fifo    gc idle, SCHED_FIFO 50
+    gc+fifo+proc  as gc+fifo, with the Stream Motion client in its own process
+               (`runtime.streaming: process`: shared memory with the control loop)
 
 The control loop, the Stream Motion receive thread and the vision worker are `vfal robot`'s
-process; the fake controller is another; the burners (``--load-procs``, default one per core)
-are others. The fake stands in for a controller on its own hardware, which never runs late,
+process (``runtime.streaming: thread``; with ``+proc`` the client is in a child process of it);
+the fake controller is another; the burners (``--load-procs``, default one per core) are
+others. The fake stands in for a controller on its own hardware, which never runs late,
 so it runs at SCHED_FIFO 70 where permitted (``--fake-priority normal``: the host's default).
 
-Per layout (over ``--sessions`` sessions of ``--seconds`` each): MOTN-603 count (the fake's
-alarms), sessions that ended on a fault, missed deadlines (cycles > half a period late) and
+The layouts take turns session by session. Per layout (over ``--sessions`` sessions of
+``--seconds`` each; each run also records the 1-minute load average at its end): MOTN-603
+count (the fake's alarms), sessions that ended on a fault, missed deadlines (cycles > half a
+period late) and
 cycle lateness p50/p99/max [ms] (the loop's jitter; worst session's p99 and max), the
 controller step p99, command latency p50/p99/max [ms] (the fake: arrival of each command
 minus the send time of the status it answers; a command is due ``start_move`` cycles after
@@ -27,6 +32,8 @@ Examples:
     .venv/bin/python benchmarks/loaded_loop.py --seconds 20 --sessions 3
     .venv/bin/python benchmarks/loaded_loop.py --seconds 60 --sessions 2 --start-move 9 \\
         --layouts gc+fifo
+    .venv/bin/python benchmarks/loaded_loop.py --seconds 60 --sessions 5 --start-move 3 \\
+        --layouts gc+fifo,gc+fifo+proc
 """
 
 from __future__ import annotations
@@ -49,11 +56,12 @@ EXAMPLE_CELL = Path(__file__).resolve().parents[1] / "examples" / "cell_fake.yam
 BURNER = "while True: pass"
 PERIOD_MS = 8.0
 LAYOUTS: dict[str, dict[str, Any]] = {
-    "plain": {"gc": "auto", "priority": "normal"},
-    "gc": {"gc": "idle", "priority": "normal"},
-    "nice": {"gc": "auto", "priority": "nice"},
-    "fifo": {"gc": "auto", "priority": "fifo"},
-    "gc+fifo": {"gc": "idle", "priority": "fifo"},
+    "plain": {"gc": "auto", "priority": "normal", "streaming": "thread"},
+    "gc": {"gc": "idle", "priority": "normal", "streaming": "thread"},
+    "nice": {"gc": "auto", "priority": "nice", "streaming": "thread"},
+    "fifo": {"gc": "auto", "priority": "fifo", "streaming": "thread"},
+    "gc+fifo": {"gc": "idle", "priority": "fifo", "streaming": "thread"},
+    "gc+fifo+proc": {"gc": "idle", "priority": "fifo", "streaming": "process"},
 }
 
 
@@ -145,6 +153,7 @@ def session(
         "command_latency_ms": fake_summary.get("command_latency_ms"),
         "commands_too_late": fake_summary.get("commands_too_late"),
         "refused": s.get("refused", False),
+        "loadavg_1min_after": os.getloadavg()[0],
     }
 
 
@@ -202,12 +211,14 @@ def main() -> None:
     try:
         time.sleep(1.0)
         for sm in moves:
+            # The layouts take turns, session by session: a change in the host's load while
+            # the benchmark runs falls on all of them alike.
+            runs: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
+            for _ in range(args.sessions):
+                for name in names:
+                    runs[name].append(session(args.seconds, sm, LAYOUTS[name], args.fake_priority))
             for name in names:
-                runs = [
-                    session(args.seconds, sm, LAYOUTS[name], args.fake_priority)
-                    for _ in range(args.sessions)
-                ]
-                results.append(aggregate(name, sm, runs))
+                results.append(aggregate(name, sm, runs[name]))
                 r = results[-1]
                 print(
                     f"start_move {sm} {name}: MOTN-603 {r['motn_603']}, missed "
