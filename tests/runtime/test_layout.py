@@ -177,6 +177,7 @@ def _example() -> dict[str, Any]:
         ("runtime", "nice", 30, "30 is outside the allowed range [-20, 19]"),
         ("runtime", "priority", "rt", "Input should be 'normal', 'nice' or 'fifo'"),
         ("runtime", "gc", "off", "Input should be 'auto' or 'idle'"),
+        ("runtime", "streaming", "fork", "Input should be 'thread' or 'process'"),
         ("runtime", "cpus", [-1], "CPU numbers [-1] must be in [0, 1023]"),
     ],
 )
@@ -196,4 +197,5 @@ def test_layout_defaults() -> None:
     cell = cell_from_dict(data)
     rt = cell.runtime
     assert (rt.gc, rt.priority, rt.fifo_priority, rt.nice) == ("idle", "fifo", 50, -10)
+    assert rt.streaming == "thread"
     assert rt.cpus is None

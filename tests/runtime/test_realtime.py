@@ -4,7 +4,11 @@ controller on 127.0.0.1 (in-process, RMI included)."""
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
+import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -294,6 +298,57 @@ def test_full_robot_session_against_the_fake(tmp_path: Path) -> None:
     assert 0.0 <= s["jitter_p50_ms"] <= s["jitter_p99_ms"] <= s["jitter_max_ms"]
     assert s["watchdog"]["rest_s"] is not None  # braked to rest before the stop packet
     assert s["vision"]["delivered"] > 10  # 20 Hz for 2.5 s, less latency and start-up
+
+
+def test_full_robot_session_with_streaming_in_its_own_process(tmp_path: Path) -> None:
+    """`runtime.streaming: process`: the same session, the client in a child process."""
+    with fake_for_cell() as fake, FakeRMIServer(fake) as rmi:
+        cell = cell_yaml(tmp_path, fake, rmi, runtime__streaming="process")
+        code, s, out = robot("--cell", str(cell), "--seconds", "2.5", "--json")
+        assert code == 0, out
+        assert s is not None
+        assert wait_until(lambda: fake.stop_received)
+    assert fake.alarms == [] and fake.sessions == 1 and fake.last_command_received
+    assert s["stop_reason"] == "time_limit" and s["alarms"] == []
+    assert s["layout"]["streaming"] == "process"
+    # Half of 2.5 s at 125 Hz, as in the in-process session above.
+    half = 0.5 * 2.5 / DT
+    assert s["packets_sent"] > half and s["cycles"] > half
+    assert s["watchdog"]["rest_s"] is not None  # braked to rest before the stop packet
+    assert not [p for p in mp.active_children() if p.name == "vfal-stream-motion"]
+
+
+def test_the_streaming_process_dying_mid_session_is_a_controller_fault(tmp_path: Path) -> None:
+    """The child killed while the task runs: the loop's next cycle sees the fault and the
+    session ends at once (exit 1); the controller, without commands, raises MOTN-603."""
+    killed: list[float] = []
+
+    def kill_when_streaming(fake: FakeController) -> None:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            kids = [p for p in mp.active_children() if p.name == "vfal-stream-motion"]
+            if kids and fake.commands_received > 250:  # 2 s of the session's commands
+                assert kids[0].pid is not None
+                os.kill(kids[0].pid, signal.SIGKILL)
+                killed.append(time.monotonic())
+                return
+            time.sleep(0.01)
+
+    with fake_for_cell() as fake, FakeRMIServer(fake) as rmi:
+        cell = cell_yaml(tmp_path, fake, rmi, runtime__streaming="process")
+        killer = threading.Thread(target=kill_when_streaming, args=(fake,), daemon=True)
+        killer.start()
+        code, s, out = robot("--cell", str(cell), "--seconds", "20", "--json")
+        ended = time.monotonic()
+        killer.join(1.0)
+    assert killed, "the streaming process was never seen"
+    assert code == 1, out
+    assert s is not None and s["stop_reason"] == "controller_fault"
+    assert "Stream Motion process ended" in s["stop_detail"]
+    # No hang: the session's stop and close are done within 5 s of the kill (the vision
+    # worker's and RMI's shutdown included, on a loaded 2-core machine).
+    assert ended - killed[0] < 5.0
+    assert "MOTN-603" in fake.alarm_codes()
 
 
 def wait_until(pred: Any, timeout_s: float = 2.0) -> bool:

@@ -11,16 +11,17 @@ Threads of a hardware session (``vfal robot``)::
     vfal-vision        VisionWorker: captures at its own rate, estimates, and hands over
                        time-stamped estimates that the loop polls (never blocks on)
 
-**Thread, not process.** The loop, the safety layer and the client share the tracker state
-and the newest status every cycle; in one process that is a lock and a copy, across processes a
-round trip of IPC per cycle (plus serialisation) inside the 8 ms budget, and a second place to
-get the shutdown order right. The cost is the GIL: the receive thread, the vision worker and the
+**Thread or process** (the cell's ``runtime.streaming``). With ``thread`` the loop, the
+safety layer and the client share the tracker state and the newest status every cycle through
+a lock and a copy. The cost is the GIL: the receive thread, the vision worker and the
 loop take turns, so the session runs with a 0.5 ms switch interval and the loop's work (1-3 ms,
 most of it the client's IK and the controller) stays well inside a period. The session puts all
 of its threads at SCHED_FIFO 50 and keeps the GC out of the cycle (:mod:`vfal.runtime.layout`,
 the cell's ``runtime.priority`` and ``runtime.gc``); a vision estimator
 heavy enough to starve the loop belongs in its own process behind the same
-:class:`TargetEstimator` interface.
+:class:`TargetEstimator` interface. With ``process`` the client runs in a child process
+(:mod:`vfal.runtime.stream_process`: the same interface, shared memory instead of the lock,
+and a fault when the child dies).
 
 **Jitter** is the lateness of each cycle's start against its deadline ``t0 + k * period``
 (:attr:`Cycle.late_s`), collected in :class:`JitterStats` (p50, p99, max and a histogram). A
@@ -34,7 +35,8 @@ Cartesian limits while the loop keeps cycling, and the thread ends once it is at
 2. *Stale wrench*: the safety layer latched HOLD because no F/T sample came for
    ``max_wrench_age_s`` (its own rule, in the same cycle's command).
 3. *Stale robot state*: the newest status is older than ``max_state_age_s``.
-4. *Controller fault* (the client's ``fault``: error or e-stop bit, no status for 100 ms): the
+4. *Controller fault* (the client's ``fault``: error or e-stop bit, no status for 100 ms, the
+   streaming process gone): the
    client has already stopped commanding and the controller stops the arm; the thread ends at
    once.
 

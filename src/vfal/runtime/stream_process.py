@@ -617,9 +617,15 @@ class StreamMotionProcess:
         return s
 
     @property
+    def pid(self) -> int | None:
+        """The child's process id (None before :meth:`connect`)."""
+        return None if self._proc is None else int(self._proc.pid)
+
+    @property
     def commands_taken(self) -> int:
-        """Commands the child has passed to its client (the newest of several written between
-        two of its wake-ups counts as one)."""
+        """The number of the newest command the child has passed to its client, as of its
+        newest status (commands are numbered 1, 2, ... as :meth:`command` writes them; of
+        several written between two of the child's wake-ups only the newest is passed)."""
         st = self._read()
         return 0 if st is None else st.commands_taken
 
@@ -717,6 +723,7 @@ class StreamMotionProcess:
                 self._final_stats = final
         except StreamMotionError as e:
             self._faults.append(str(e))
+        self._read()  # the child's final publication, kept for reads after close()
         self.fault  # noqa: B018 (a fault the child published at its end is read now)
         self._streaming = False
 
@@ -744,6 +751,7 @@ class StreamMotionProcess:
         if conn is not None:
             conn.close()
         if self._shm is not None:
+            self._read()
             self._buf = None
             self._shm.close()
             self._shm.unlink()
