@@ -26,7 +26,10 @@ cycle lateness p50/p99/max [ms] (the loop's jitter; worst session's p99 and max)
 controller step p99, command latency p50/p99/max [ms] (the fake: arrival of each command
 minus the send time of the status it answers; a command is due ``start_move`` cycles after
 that status) and commands too late for their slot, and the start-up cost of the buffering:
-``start_move x 8 ms`` before the first commanded motion is executed.
+``start_move x 8 ms`` before the first commanded motion is executed. With ``+proc``, the
+exchange's own cost as the child measures it (``layout.streaming_hops``): command pickup (the
+loop's write to the child's ``client.command``) and state publication (a status's receipt to
+the end of its publication for the loop), worst session's p99 and max [ms].
 
 Examples:
     .venv/bin/python benchmarks/loaded_loop.py --seconds 20 --sessions 3
@@ -154,6 +157,7 @@ def session(
         "commands_too_late": fake_summary.get("commands_too_late"),
         "refused": s.get("refused", False),
         "loadavg_1min_after": os.getloadavg()[0],
+        "streaming_hops": (s.get("layout") or {}).get("streaming_hops"),
     }
 
 
@@ -163,6 +167,11 @@ def aggregate(name: str, start_move: int, runs: list[dict[str, Any]]) -> dict[st
         return max(vals) if vals else None
 
     lat = [r["command_latency_ms"] or {} for r in runs]
+    hops = [r["streaming_hops"] for r in runs if r["streaming_hops"]]
+
+    def worst_hop(kind: str, key: str) -> float | None:
+        return max((h[kind][key] for h in hops), default=None)
+
     faults = [r for r in runs if r["exit_code"] != 0]
     return {
         "layout": name,
@@ -185,6 +194,10 @@ def aggregate(name: str, start_move: int, runs: list[dict[str, Any]]) -> dict[st
         "command_latency_max_ms": max((x.get("max", 0.0) for x in lat), default=0.0),
         "commands_too_late": sum(r["commands_too_late"] or 0 for r in runs),
         "fake_stalls": sum(r["fake_stalls"] for r in runs),
+        "command_pickup_p99_ms_worst": worst_hop("command_pickup", "p99_ms"),
+        "command_pickup_max_ms": worst_hop("command_pickup", "max_ms"),
+        "state_publish_p99_ms_worst": worst_hop("state_publish", "p99_ms"),
+        "state_publish_max_ms": worst_hop("state_publish", "max_ms"),
         "layout_notes": sorted({n for r in runs for n in ((r["layout"] or {}).get("notes", []))}),
         "runs": runs,
     }

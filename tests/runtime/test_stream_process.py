@@ -95,19 +95,20 @@ def test_the_command_block_round_trips_bit_for_bit(segment: tuple[memoryview, _S
     buf, seg = segment
     rng = np.random.default_rng(0)
     for k in range(200):
-        f = _awkward_floats(rng, 18)
+        f = _awkward_floats(rng, 19)
         pose, twist = Pose(f[0:3].copy(), f[3:12].reshape(3, 3).copy()), f[12:18].copy()
-        seq = write_command(buf, seg, pose, twist)
+        seq = write_command(buf, seg, pose, twist, float(f[18]))
         got = read_command(buf, seg)
-        assert got is not None and got[0] == seq == 2 * (k + 1)
-        assert _same_bits(got[1].position_m, pose.position_m)
-        assert _same_bits(got[1].rotation, pose.rotation)
-        assert _same_bits(got[2], twist)
+        assert got is not None and got.seq == seq == 2 * (k + 1)
+        assert _same_bits(got.T_base_tool_target.position_m, pose.position_m)
+        assert _same_bits(got.T_base_tool_target.rotation, pose.rotation)
+        assert _same_bits(got.twist_base_tool_terminal, twist)
+        assert _same_bits(np.float64(got.written_s), f[18])
 
 
 def test_a_block_left_mid_write_is_not_read(segment: tuple[memoryview, _Segment]) -> None:
     buf, seg = segment
-    write_command(buf, seg, Pose.identity(), np.zeros(6))
+    write_command(buf, seg, Pose.identity(), np.zeros(6), 0.0)
     buf[seg.cmd_seq] = 3  # an odd counter: a writer that died between its two counter writes
     t0 = time.monotonic()
     assert read_command(buf, seg) is None
@@ -193,6 +194,9 @@ def test_a_session_in_the_child_ends_with_is_last_command(chain: Chain) -> None:
     assert client.commands_taken > 125
     # One force sample per status (type 204), time-stamped on the session's clock.
     assert len(forces) > 125 and all(a.time_s < b.time_s for a, b in itertools.pairwise(forces))
+    # The hop's cost as the child measured it: one entry per command taken and per status.
+    assert client.hops["command_pickup"]["count"] == client.commands_taken
+    assert client.hops["state_publish"]["count"] > 125
     assert _children() == []
 
 

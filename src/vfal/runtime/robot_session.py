@@ -586,6 +586,8 @@ class RobotSession:
     def _finish(self, client: Streaming, vision: VisionWorker | ExternalVision | None) -> None:
         s = self.summary
         st = client.stats
+        if isinstance(client, StreamMotionProcess) and s.layout is not None:
+            s.layout["streaming_hops"] = client.hops
         s.packets_sent, s.packets_received = st.packets_sent, st.packets_received
         s.sequence_gaps, s.command_timeouts = st.sequence_gaps, st.command_timeouts
         s.ik_failures = st.ik_failures

@@ -10,7 +10,8 @@ collector; the parent sees :class:`StreamMotionProcess`, which has the client's 
 Exchange (one ``multiprocessing.shared_memory`` segment; each block has one writer; nothing is
 pickled per cycle)::
 
-    command  parent -> child   seq, the target pose (position 3, rotation 9) and twist (6), f64
+    command  parent -> child   seq, the target pose (position 3, rotation 9), twist (6) and the
+                               write's time, f64
     state    child -> parent   seq, the status count, the client's counters, the commands taken,
                                tool_state() (time, position 3, rotation 9, twist 6) and the
                                measured joints (n), f64 / u64
@@ -54,7 +55,7 @@ from dataclasses import dataclass, fields
 from multiprocessing.connection import Connection, wait
 from multiprocessing.shared_memory import SharedMemory
 from multiprocessing.synchronize import Semaphore
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -95,6 +96,9 @@ FORCE_RING_SAMPLES = 1024
 FAULT_TEXT_BYTES = 1024
 """Room for the fault's text [bytes, UTF-8]; a longer one is cut."""
 
+HOP_SAMPLES = 100_000
+"""Hop times the child keeps per kind for the session's summary (13 min at 125 Hz)."""
+
 COMMAND_WAIT_S = 0.05
 """The child's command thread wakes at least this often to see whether it should end [s]."""
 
@@ -106,7 +110,7 @@ _COUNTERS = tuple(f.name for f in fields(StreamStats) if f.name != "faults")
 
 _U64 = struct.Struct("<Q")
 _TOOL_F64 = 1 + 3 + 9 + 6  # time, position, rotation, twist
-_CMD_F64 = 3 + 9 + 6  # position, rotation, twist
+_CMD_F64 = 3 + 9 + 6 + 1  # position, rotation, twist, the write's time.monotonic() [s]
 _FORCE = struct.Struct("<7d")  # time [s], force (6) [N, N m]
 
 
@@ -192,25 +196,39 @@ def _write_u64(buf: memoryview, at: int, value: int) -> None:
     _U64.pack_into(buf, at, value)
 
 
-def write_command(buf: memoryview, seg: _Segment, pose: Pose, twist: FloatArray) -> int:
-    """Writes (pose, twist) into the command block (the parent's side); returns its seq."""
+class Command(NamedTuple):
+    """A command block's content: ``seq`` (2, 4, ... per write), the target, the terminal twist
+    (6,) [m/s, rad/s] and when it was written (``time.monotonic()``, system-wide) [s]."""
+
+    seq: int
+    T_base_tool_target: Pose
+    twist_base_tool_terminal: FloatArray
+    written_s: float
+
+
+def write_command(
+    buf: memoryview, seg: _Segment, pose: Pose, twist: FloatArray, written_s: float
+) -> int:
+    """Writes (pose, twist, written_s) into the command block (the parent's side); returns its
+    seq."""
     seq = _read_u64(buf, seg.cmd_seq)
     _write_u64(buf, seg.cmd_seq, seq + 1)
     seg.cmd_struct.pack_into(
-        buf, seg.cmd_data, *pose.position_m, *pose.rotation.reshape(-1), *twist
+        buf, seg.cmd_data, *pose.position_m, *pose.rotation.reshape(-1), *twist, written_s
     )
     _write_u64(buf, seg.cmd_seq, seq + 2)
     return seq + 2
 
 
-def read_command(buf: memoryview, seg: _Segment) -> tuple[int, Pose, FloatArray] | None:
-    """The command block's (seq, pose, twist), bit for bit; None if it stayed mid-write."""
+def read_command(buf: memoryview, seg: _Segment) -> Command | None:
+    """The command block, bit for bit; None if it stayed mid-write."""
     got = _seqlock_read(buf, seg.cmd_seq, lambda: seg.cmd_struct.unpack_from(buf, seg.cmd_data))
     if got is None:
         return None
     seq, v = got
     a = np.array(v, dtype=np.float64)
-    return seq, Pose(a[0:3].copy(), a[3:12].reshape(3, 3).copy()), a[12:18].copy()
+    pose = Pose(a[0:3].copy(), a[3:12].reshape(3, 3).copy())
+    return Command(seq, pose, a[12:18].copy(), float(a[18]))
 
 
 def _seqlock_read(buf: memoryview, at: int, copy: Any) -> tuple[int, Any] | None:
@@ -238,8 +256,11 @@ class _State:
     q_rad: FloatArray | None
 
 
-def _write_state(buf: memoryview, seg: _Segment, client: StreamMotionClient, taken: int) -> None:
-    """The child's publication of the client's state (after a status)."""
+def _write_state(
+    buf: memoryview, seg: _Segment, client: StreamMotionClient, taken: int
+) -> tuple[int, ToolState]:
+    """The child's publication of the client's state (after a status); returns the status
+    count and the tool state written."""
     while True:
         n = client.stats.statuses
         ts = client.tool_state()
@@ -261,6 +282,7 @@ def _write_state(buf: memoryview, seg: _Segment, client: StreamMotionClient, tak
         *q,
     )
     _write_u64(buf, seg.state_seq, seq + 2)
+    return n, ts
 
 
 def _read_state(buf: memoryview, seg: _Segment) -> _State | None:
@@ -346,6 +368,29 @@ class _Child:
         self.end = threading.Event()
         self.take_commands = True
         self.threads: list[threading.Thread] = []
+        # The hop's cost, per command and per status [s] (HOP_SAMPLES at most each).
+        self.pickup_s: list[float] = []
+        self.ik_s: list[float] = []
+        self.publish_s: list[float] = []
+
+    def hops(self) -> dict[str, dict[str, float]]:
+        """p50 / p99 / max [ms] and counts of: ``command_pickup`` (the parent's write to the
+        child's ``client.command`` call), ``command_ik`` (that call, its IK), ``state_publish``
+        (a status's receipt to the end of its publication)."""
+        out = {}
+        for name, v in (
+            ("command_pickup", self.pickup_s),
+            ("command_ik", self.ik_s),
+            ("state_publish", self.publish_s),
+        ):
+            a = np.asarray(v) * 1e3
+            out[name] = {
+                "count": float(a.size),
+                "p50_ms": float(np.percentile(a, 50)) if a.size else 0.0,
+                "p99_ms": float(np.percentile(a, 99)) if a.size else 0.0,
+                "max_ms": float(a.max()) if a.size else 0.0,
+            }
+        return out
 
     def start_threads(self) -> None:
         for target, name in (
@@ -363,17 +408,25 @@ class _Child:
             got = read_command(self.buf, self.seg)
             if got is None or got[0] == seen or not self.take_commands:
                 continue
-            seen, pose, twist = got
-            self.client.command(pose, twist)
-            self.last_command = (pose, twist)
+            t_pick = time.monotonic()
+            self.client.command(got.T_base_tool_target, got.twist_base_tool_terminal)
+            if len(self.ik_s) < HOP_SAMPLES:
+                self.pickup_s.append(t_pick - got.written_s)
+                self.ik_s.append(time.monotonic() - t_pick)
+            seen = got.seq
+            self.last_command = (got.T_base_tool_target, got.twist_base_tool_terminal)
             self.taken = seen // 2
 
     def _publish(self) -> None:
         client = self.client
         published_fault = False
+        last_n = -1
         while not self.end.is_set():
             client.wait_for_status(PUBLISH_WAIT_S)
-            _write_state(self.buf, self.seg, client, self.taken)
+            n, ts = _write_state(self.buf, self.seg, client, self.taken)
+            if n != last_n and len(self.publish_s) < HOP_SAMPLES:
+                self.publish_s.append(client.clock.now_s() - ts.time_s)
+            last_n = n
             forces = client.take_force_samples()
             if forces:
                 _write_forces(self.buf, self.seg, forces)
@@ -469,7 +522,7 @@ def _serve(
                 _write_state(child.buf, seg, client, child.taken)
                 if client.fault is not None and _read_fault(child.buf, seg) is None:
                     _write_fault(child.buf, seg, client.fault)
-                conn.send(("ok", client.stats))
+                conn.send(("ok", (client.stats, child.hops())))
             else:  # close, or the parent is gone
                 if child.threads:
                     child.take_commands = False
@@ -479,7 +532,7 @@ def _serve(
                 if collector is not None:
                     collector.stop()
                 try:
-                    conn.send(("ok", client.stats))
+                    conn.send(("ok", (client.stats, child.hops())))
                 except OSError:
                     pass
                 return
@@ -520,6 +573,8 @@ class StreamMotionProcess:
         self.protocol_version = pk.PROTOCOL_VERSION
         self.child_notes: list[str] = []
         """The child's scheduling notes (what the host refused)."""
+        self.hops: dict[str, dict[str, float]] = {}
+        """The exchange's cost as the child measured it (:meth:`_Child.hops`), after stop."""
         self._dt_s = chain.spec.cycle_s
         self._seg = _Segment(chain.spec.n)
         self._ctx = mp.get_context("spawn")  # no fork of a process with threads running
@@ -558,7 +613,7 @@ class StreamMotionProcess:
         ):
             self._rejected += 1
             return
-        write_command(self._buf, self._seg, T_base_tool_target, twist)
+        write_command(self._buf, self._seg, T_base_tool_target, twist, time.monotonic())
         self._wake.release()
 
     def tool_state(self) -> ToolState:
@@ -718,9 +773,7 @@ class StreamMotionProcess:
         c = self.config
         bound_s = c.stop_timeout_s + 2.0 + 2.0 * STOP_LINGER_S + REPLY_SLACK_S
         try:
-            final = self._request("stop", bound_s)
-            if isinstance(final, StreamStats):
-                self._final_stats = final
+            self._final_stats, self.hops = self._request("stop", bound_s)
         except StreamMotionError as e:
             self._faults.append(str(e))
         self._read()  # the child's final publication, kept for reads after close()
@@ -740,7 +793,7 @@ class StreamMotionProcess:
                     if conn.poll(STOP_LINGER_S + REPLY_SLACK_S):
                         kind, payload = conn.recv()
                         if kind == "ok" and self._final_stats is None:
-                            self._final_stats = payload
+                            self._final_stats, self.hops = payload
                 except (EOFError, OSError):
                     pass  # it ended meanwhile
             proc.join(timeout=REPLY_SLACK_S)
