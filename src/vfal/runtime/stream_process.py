@@ -22,16 +22,19 @@ The command and state blocks are seqlocks: the writer makes ``seq`` odd, writes 
 and makes it even; the reader copies the payload and keeps the copy only if ``seq`` was even
 and unchanged around it (else it reads again, for at most SEQLOCK_READ_TIMEOUT_S). Each field
 is written by ``struct.pack_into`` as a plain store; the readers rely on stores becoming
-visible in program order, which x86-64 (TSO), the project's robot PCs, guarantees. Floats are
-copied as their 8 bytes, so a pose and a twist arrive bit for bit.
+visible in program order, which x86-64 (TSO) guarantees (a weakly ordered CPU, such as ARM,
+would need memory barriers that Python does not offer). Floats are copied as their 8 bytes, so
+a pose and a twist arrive bit for bit.
 
-Threads of the child: the client's ``stream-motion-rx`` (the replies), ``stream-motion-cmd``
-(woken by a semaphore the parent releases after each command; it passes the newest command to
-``client.command``, which runs the IK there) and ``stream-motion-pub`` (after each status,
-copies the client's state into the state block; with ``gc: idle`` it also runs the child's
-generation-0 collections, after the publication, when the next status is at least the
-collector's slack away). Its main thread answers the parent's few control messages over a pipe
-(connect, start, stop, close: pickled, a handful per session).
+The child is started with the ``spawn`` method (the parent has threads running: a fork would
+copy their locks in whatever state they are). Threads of the child: the client's
+``stream-motion-rx`` (the replies), ``stream-motion-cmd`` (woken by a semaphore the parent
+releases after each command; it passes the newest command to ``client.command``, which runs
+the IK there) and ``stream-motion-pub`` (after each status, copies the client's state into the
+state block; with ``gc: idle`` it also runs the child's generation-0 collections, after the
+publication, when the next status is at least the collector's slack away). Its main thread
+answers the parent's few control messages over a pipe (connect, start, stop, close: pickled, a
+handful per session).
 
 Failures: an exception of the client's connect or start in the child is raised in the parent
 with its type and message. A child that ends mid-session (killed, crashed) is a ``fault`` on the
