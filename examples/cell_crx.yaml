@@ -73,3 +73,4 @@ runtime:
   priority: fifo                 # SCHED_FIFO for the session's threads (nice | normal); refused: noted
   fifo_priority: 50              # SCHED_FIFO priority [1, 99]
   nice: -10                      # nice value [-20, 19] (priority nice, or fifo refused)
+  streaming: thread              # Stream Motion client in this process (process: a child, shared memory)
