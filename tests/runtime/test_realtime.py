@@ -341,6 +341,9 @@ def test_the_streaming_process_dying_mid_session_is_a_controller_fault(tmp_path:
         code, s, out = robot("--cell", str(cell), "--seconds", "20", "--json")
         ended = time.monotonic()
         killer.join(1.0)
+        # The fake raises it once the first missing command is due (start_move cycles after the
+        # last status answered): the session may have ended before that.
+        motn_603 = wait_until(lambda: "MOTN-603" in fake.alarm_codes())
     assert killed, "the streaming process was never seen"
     assert code == 1, out
     assert s is not None and s["stop_reason"] == "controller_fault"
@@ -348,7 +351,7 @@ def test_the_streaming_process_dying_mid_session_is_a_controller_fault(tmp_path:
     # No hang: the session's stop and close are done within 5 s of the kill (the vision
     # worker's and RMI's shutdown included, on a loaded 2-core machine).
     assert ended - killed[0] < 5.0
-    assert "MOTN-603" in fake.alarm_codes()
+    assert motn_603
 
 
 def wait_until(pred: Any, timeout_s: float = 2.0) -> bool:
