@@ -240,9 +240,25 @@ def test_tool_state_and_commands_cross_bit_for_bit(chain: Chain) -> None:
     assert _same_bits(mine.twist_base_tool, view.tool_state.twist_base_tool)
 
 
+def _exited(pid: int) -> bool:
+    """Every thread of the process has ended (it is a zombie until its parent reaps it), read
+    from /proc, not through waitpid, which would take the exit status from multiprocessing.
+    The main thread shows as a zombie as soon as it has ended: the process is not waitable
+    until its other threads have ended too."""
+    try:
+        threads = os.listdir(f"/proc/{pid}/task")
+        with open(f"/proc/{pid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return True
+    return threads == [str(pid)] and state in ("Z", "X")
+
+
 @pytest.mark.realtime
+@pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="reads /proc (Linux)")
 def test_the_childs_death_is_a_fault_within_a_cycle(chain: Chain) -> None:
     killed_at: list[int] = []
+    dead_at: list[int] = []
     seen_at: list[int] = []
 
     with FakeController() as fake:
@@ -253,9 +269,14 @@ def test_the_childs_death_is_a_fault_within_a_cycle(chain: Chain) -> None:
         assert pid is not None
 
         def each_cycle(k: int) -> None:
+            if k == 25:
+                # A terminal's Ctrl-C reaches the child too: it streams on (the parent brakes).
+                os.kill(pid, signal.SIGINT)
             if k == 50:
                 os.kill(pid, signal.SIGKILL)
                 killed_at.append(k)
+            if killed_at and not dead_at and _exited(pid):
+                dead_at.append(k)
             if not seen_at and client.fault is not None:
                 seen_at.append(k)
 
@@ -266,9 +287,11 @@ def test_the_childs_death_is_a_fault_within_a_cycle(chain: Chain) -> None:
         end_s = time.monotonic() - t0
     assert killed_at == [50] and client.fault is not None
     assert "Stream Motion process ended" in client.fault and "exit code -9" in client.fault
-    # The cycle after the kill: SIGKILL completes asynchronously (the kernel ends the child
-    # when it next runs), so the cycle of the kill itself may still see it alive.
-    assert seen_at and seen_at[0] - killed_at[0] <= 1, seen_at
+    # Not before the kill (the SIGINT was ignored), and within a cycle of the child having
+    # ended: the kernel completes a SIGKILL asynchronously (the last thread ended one or two
+    # cycles after the kill on this loaded machine), and the kernel may let the parent wait
+    # for it a moment after /proc shows it ended (+1 cycle: never seen here, but not excluded).
+    assert dead_at and seen_at and 50 <= seen_at[0] <= dead_at[0] + 1, (dead_at, seen_at)
     # No hang: stop and close return at once for a dead child (1 s: a loaded machine).
     assert end_s < 1.0
     assert client.fault in client.stats.faults

@@ -40,7 +40,8 @@ Failures: an exception of the client's connect or start in the child is raised i
 with its type and message. A child that ends mid-session (killed, crashed) is a ``fault`` on the
 parent's next read of it (the real-time loop reads it every cycle): the controller then gets no
 further command, raises MOTN-603 and stops the arm, as it does when a whole one-process session
-dies. A parent that ends leaves the child's pipe at end of file: the child stops the client
+dies. The child ignores SIGINT (a terminal's Ctrl-C reaches it too: the parent brakes and then
+stops it). A parent that ends leaves the child's pipe at end of file: the child stops the client
 (brake, ``is_last_command``, stop packet) and exits. A non-finite target is refused in the
 parent (counted in ``rejected_targets``) and never written to the shared memory.
 """
@@ -49,6 +50,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import pickle
+import signal
 import struct
 import sys
 import threading
@@ -465,6 +467,9 @@ def _serve(
     layout: ChildLayout,
 ) -> None:
     """The child process: apply the layout, then answer the parent's control messages."""
+    # Ctrl-C in a terminal reaches the whole process group: the parent answers it with a braked
+    # stop (RealtimeLoop.run), which needs this process streaming until the parent stops it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     sys.setswitchinterval(layout.switch_interval_s)
     sched = apply_scheduling(
         layout.priority, fifo_priority=layout.fifo_priority, nice=layout.nice, cpus=layout.cpus
