@@ -354,15 +354,12 @@ class _Child:
 
     def __init__(
         self,
-        conn: Connection,
         shm: SharedMemory,
         seg: _Segment,
         wake: Semaphore,
         client: StreamMotionClient,
         collector: IdleCollector | None,
     ) -> None:
-        self.conn = conn
-        self.shm = shm
         self.buf = _buffer(shm)
         self.seg = seg
         self.wake = wake
@@ -411,7 +408,7 @@ class _Child:
         while not self.end.is_set():
             self.wake.acquire(timeout=COMMAND_WAIT_S)
             got = read_command(self.buf, self.seg)
-            if got is None or got[0] == seen or not self.take_commands:
+            if got is None or got.seq == seen or not self.take_commands:
                 continue
             t_pick = time.monotonic()
             self.client.command(got.T_base_tool_target, got.twist_base_tool_terminal)
@@ -478,7 +475,7 @@ def _serve(
     seg = _Segment(chain.spec.n)
     client = StreamMotionClient(config, chain, MonotonicClock(origin_s=origin_s))
     collector = IdleCollector(client.clock) if layout.gc == "idle" else None
-    child = _Child(conn, shm, seg, wake, client, collector)
+    child = _Child(shm, seg, wake, client, collector)
     conn.send(("ready", sched.notes))
     try:
         while True:
