@@ -9,19 +9,27 @@ Layouts (``--layouts``, comma-separated):
     nice       gc auto, nice -10
     fifo       gc auto, SCHED_FIFO 50 (refused by the host: falls back to nice, noted)
     gc+fifo    gc idle, SCHED_FIFO 50
+    gc+fifo+proc  as gc+fifo, with the Stream Motion client in its own process
+               (`runtime.streaming: process`: shared memory with the control loop)
 
 The control loop, the Stream Motion receive thread and the vision worker are `vfal robot`'s
-process; the fake controller is another; the burners (``--load-procs``, default one per core)
-are others. The fake stands in for a controller on its own hardware, which never runs late,
+process (``runtime.streaming: thread``; with ``+proc`` the client is in a child process of it);
+the fake controller is another; the burners (``--load-procs``, default one per core) are
+others. The fake stands in for a controller on its own hardware, which never runs late,
 so it runs at SCHED_FIFO 70 where permitted (``--fake-priority normal``: the host's default).
 
-Per layout (over ``--sessions`` sessions of ``--seconds`` each): MOTN-603 count (the fake's
-alarms), sessions that ended on a fault, missed deadlines (cycles > half a period late) and
+The layouts take turns session by session. Per layout (over ``--sessions`` sessions of
+``--seconds`` each; each run also records the 1-minute load average at its end): MOTN-603
+count (the fake's alarms), sessions that ended on a fault, missed deadlines (cycles > half a
+period late) and
 cycle lateness p50/p99/max [ms] (the loop's jitter; worst session's p99 and max), the
 controller step p99, command latency p50/p99/max [ms] (the fake: arrival of each command
 minus the send time of the status it answers; a command is due ``start_move`` cycles after
 that status) and commands too late for their slot, and the start-up cost of the buffering:
-``start_move x 8 ms`` before the first commanded motion is executed.
+``start_move x 8 ms`` before the first commanded motion is executed. With ``+proc``, the
+exchange's own cost as the child measures it (``layout.streaming_hops``): command pickup (the
+loop's write to the child's ``client.command``) and state publication (a status's receipt to
+the end of its publication for the loop), worst session's p99 and max [ms].
 
 ``--cell plant``: the sessions run `examples/cell_plant.yaml` against `vfal fake-controller
 --plant` (the contact plant, a fake Net F/T, vision from the recorded still base through the CAD
@@ -36,6 +44,8 @@ Examples:
     .venv/bin/python benchmarks/loaded_loop.py --seconds 20 --sessions 3
     .venv/bin/python benchmarks/loaded_loop.py --seconds 60 --sessions 2 --start-move 9 \\
         --layouts gc+fifo
+    .venv/bin/python benchmarks/loaded_loop.py --seconds 60 --sessions 5 --start-move 3 \\
+        --layouts gc+fifo,gc+fifo+proc
 """
 
 from __future__ import annotations
@@ -60,11 +70,12 @@ CELLS = {"fake": EXAMPLES / "cell_fake.yaml", "plant": EXAMPLES / "cell_plant.ya
 BURNER = "while True: pass"
 PERIOD_MS = 8.0
 LAYOUTS: dict[str, dict[str, Any]] = {
-    "plain": {"gc": "auto", "priority": "normal"},
-    "gc": {"gc": "idle", "priority": "normal"},
-    "nice": {"gc": "auto", "priority": "nice"},
-    "fifo": {"gc": "auto", "priority": "fifo"},
-    "gc+fifo": {"gc": "idle", "priority": "fifo"},
+    "plain": {"gc": "auto", "priority": "normal", "streaming": "thread"},
+    "gc": {"gc": "idle", "priority": "normal", "streaming": "thread"},
+    "nice": {"gc": "auto", "priority": "nice", "streaming": "thread"},
+    "fifo": {"gc": "auto", "priority": "fifo", "streaming": "thread"},
+    "gc+fifo": {"gc": "idle", "priority": "fifo", "streaming": "thread"},
+    "gc+fifo+proc": {"gc": "idle", "priority": "fifo", "streaming": "process"},
 }
 
 
@@ -167,6 +178,8 @@ def session(
         "tasks_completed": sum(1 for t in s.get("tasks", []) if t.get("end") == "completed"),
         "fin_peaks": [t.get("fin_peaks") for t in s.get("tasks", []) if t.get("end")],
         "plant": fake_summary.get("plant"),
+        "loadavg_1min_after": os.getloadavg()[0],
+        "streaming_hops": (s.get("layout") or {}).get("streaming_hops"),
     }
 
 
@@ -176,6 +189,11 @@ def aggregate(name: str, start_move: int, runs: list[dict[str, Any]]) -> dict[st
         return max(vals) if vals else None
 
     lat = [r["command_latency_ms"] or {} for r in runs]
+    hops = [r["streaming_hops"] for r in runs if r["streaming_hops"]]
+
+    def worst_hop(kind: str, key: str) -> float | None:
+        return max((h[kind][key] for h in hops), default=None)
+
     faults = [r for r in runs if r["exit_code"] != 0]
     return {
         "layout": name,
@@ -198,6 +216,10 @@ def aggregate(name: str, start_move: int, runs: list[dict[str, Any]]) -> dict[st
         "command_latency_max_ms": max((x.get("max", 0.0) for x in lat), default=0.0),
         "commands_too_late": sum(r["commands_too_late"] or 0 for r in runs),
         "fake_stalls": sum(r["fake_stalls"] for r in runs),
+        "command_pickup_p99_ms_worst": worst_hop("command_pickup", "p99_ms"),
+        "command_pickup_max_ms": worst_hop("command_pickup", "max_ms"),
+        "state_publish_p99_ms_worst": worst_hop("state_publish", "p99_ms"),
+        "state_publish_max_ms": worst_hop("state_publish", "max_ms"),
         "layout_notes": sorted({n for r in runs for n in ((r["layout"] or {}).get("notes", []))}),
         "runs": runs,
     }
@@ -225,12 +247,16 @@ def main() -> None:
     try:
         time.sleep(1.0)
         for sm in moves:
+            # The layouts take turns, session by session: a change in the host's load while
+            # the benchmark runs falls on all of them alike.
+            runs: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
+            for _ in range(args.sessions):
+                for name in names:
+                    runs[name].append(
+                        session(args.seconds, sm, LAYOUTS[name], args.fake_priority, args.cell)
+                    )
             for name in names:
-                runs = [
-                    session(args.seconds, sm, LAYOUTS[name], args.fake_priority, args.cell)
-                    for _ in range(args.sessions)
-                ]
-                results.append(aggregate(name, sm, runs))
+                results.append(aggregate(name, sm, runs[name]))
                 r = results[-1]
                 print(
                     f"start_move {sm} {name}: MOTN-603 {r['motn_603']}, missed "
