@@ -24,8 +24,8 @@ SEEDS = (1000, 1002, 1003, 1007)
 
 
 def _scenario() -> Any:
-    """The built-in 1D scenario with the saturating limit stage (its default since the seventh
-    session; set here so the test keeps its cell whatever the default)."""
+    """The built-in 1D scenario with the saturating limit stage (its default since 0.1.0; set
+    here so the test keeps its cell whatever the default)."""
     s = load_scenario("1d")
     return s.model_copy(
         update={"controller": s.controller.model_copy(update={"limit_stage": "saturate"})}
