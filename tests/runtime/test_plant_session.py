@@ -77,14 +77,12 @@ def test_a_replay_session_with_the_plant_ends_seated_with_every_fin_peak(tmp_pat
     assert s["stop_reason"] == "completed", s["stop_detail"]
     assert s["stages"][-3:] == ["complete", "lift", "done"]
     assert s["inserted"] and s["stage_reached"] == "done"
-    # One counted peak per fin of the cylinder nut (the fixed scenario's 8 fins). A fake
-    # starved on this shared host pauses its clock (its `stalls`), the arm's motion turns
-    # irregular and the detector also counts wobbles of the contact loop (5-8 N between the
-    # fins' 10-15 N, measured): then every fin is still counted, and more.
-    if fake["stalls"] == 0:
-        assert s["fin_peaks"] == 8
-    else:
-        assert s["fin_peaks"] >= 8
+    # Every fin of the cylinder nut (the fixed scenario's 8) is counted. Over wall-clock
+    # streaming the detector also counts wobbles of the contact loop (5-8 N between the fins'
+    # 10-15 N) when the host delays the loop, the estimator or the fake: 8-15 peaks measured
+    # per task on this 2-core host, 9 once with the fake on time. The exact count in a
+    # deterministic closed loop is tests/drivers/test_plant.py's.
+    assert s["fin_peaks"] >= 8, fake["stalls"]
     # The plant seated the nut and the bowl let go of it on the lift; nothing ejected.
     assert fake["plant"] == {"insertions": 1, "ejections": 0}
     assert fake["alarms"] == [] and s["alarms"] == []
