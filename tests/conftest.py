@@ -1,6 +1,8 @@
 """Test-wide settings, applied before any test module imports MuJoCo."""
 
 import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -20,3 +22,17 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         p = Path(str(item.fspath))
         if p.parent.name in _REALTIME_DIRS or p.name in _REALTIME_FILES:
             item.add_marker(pytest.mark.realtime)
+
+
+@pytest.fixture(autouse=True)
+def _short_gil_switch(request: pytest.FixtureRequest) -> Iterator[None]:
+    """A real-time test's fake controller, client threads and loop share one interpreter: the
+    default 5 ms GIL switch interval is most of an 8 ms cycle, so these tests run at 0.5 ms
+    (what `vfal robot` and `vfal fake-controller` set for themselves)."""
+    if request.node.get_closest_marker("realtime") is None:
+        yield
+        return
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(0.0005)
+    yield
+    sys.setswitchinterval(old)

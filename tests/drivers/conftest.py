@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -11,16 +10,6 @@ import pytest
 from vfal.drivers.fanuc.stream_motion.limits import StreamLimits
 from vfal.kinematics import Chain, load_crx10ia_l
 from vfal.spatial import Pose
-
-
-@pytest.fixture(autouse=True)
-def _short_gil_switch() -> Iterator[None]:
-    # The fake controller, the client's receive thread and the test's loop share one
-    # interpreter; the default 5 ms GIL switch interval is most of an 8 ms cycle.
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(0.0005)
-    yield
-    sys.setswitchinterval(old)
 
 
 @pytest.fixture(scope="session")

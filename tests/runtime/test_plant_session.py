@@ -80,9 +80,10 @@ def test_a_replay_session_with_the_plant_ends_seated_with_every_fin_peak(tmp_pat
     # Every fin of the cylinder nut (the fixed scenario's 8) is counted. Over wall-clock
     # streaming the detector also counts wobbles of the contact loop (5-8 N between the fins'
     # 10-15 N) when the host delays the loop, the estimator or the fake: 8-15 peaks measured
-    # per task on this 2-core host, 9 once with the fake on time. The exact count in a
-    # deterministic closed loop is tests/drivers/test_plant.py's.
-    assert s["fin_peaks"] >= 8, fake["stalls"]
+    # per task on this 2-core host, 9 once with the fake on time. More than one wobble per
+    # fin would be a detector (or plant) fault, not load. The exact count in a deterministic
+    # closed loop is tests/drivers/test_plant.py's.
+    assert 8 <= s["fin_peaks"] <= 2 * 8, (s["fin_peaks"], fake["stalls"])
     # The plant seated the nut and the bowl let go of it on the lift; nothing ejected.
     assert fake["plant"] == {"insertions": 1, "ejections": 0}
     assert fake["alarms"] == [] and s["alarms"] == []
@@ -108,7 +109,7 @@ def test_duration_repeats_the_task_until_the_time_is_up(tmp_path: Path) -> None:
     assert fake["plant"]["insertions"] >= len(done) >= 1
     # Every fin counted in each completed task; on this loaded host the detector has also
     # counted 1-4 wobbles of the contact loop (docs/hardware.md, "With contact").
-    assert all(t["fin_peaks"] >= 8 for t in done)
+    assert all(8 <= t["fin_peaks"] <= 2 * 8 for t in done)  # as in the test above
     assert fake["alarms"] == []
 
 

@@ -7,10 +7,8 @@ import json
 import multiprocessing as mp
 import os
 import signal
-import sys
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +48,6 @@ DT = 0.008
 # As tests/drivers/test_stream_session.py: the protocol's longest command buffer (72 ms), since
 # this 2-core machine is shared with other test processes.
 TEST_START_MOVE = 9
-
-
-@pytest.fixture(autouse=True)
-def _short_gil_switch() -> Iterator[None]:
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(0.0005)
-    yield
-    sys.setswitchinterval(old)
 
 
 # ------------------------------------------------------------------ unit: jitter, watchdog

@@ -9,7 +9,6 @@ import itertools
 import multiprocessing as mp
 import os
 import signal
-import sys
 import time
 from collections.abc import Callable, Iterator
 from multiprocessing.shared_memory import SharedMemory
@@ -47,15 +46,6 @@ DT = 0.008
 # The protocol's longest command buffer (72 ms), as the other session tests: this 2-core machine
 # is shared with other test processes.
 TEST_START_MOVE = 9
-
-
-@pytest.fixture(autouse=True)
-def _short_gil_switch() -> Iterator[None]:
-    # The fake controller and the test's loop share this interpreter.
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(0.0005)
-    yield
-    sys.setswitchinterval(old)
 
 
 @pytest.fixture(scope="module")

@@ -75,6 +75,7 @@ from vfal.interfaces import ToolState
 from vfal.spatial import Pose, Wrench
 from vfal.spatial.pose import pose_from_arrays
 from vfal.spatial.so3 import (
+    FLOAT64,
     Mat3,
     Quat,
     Vec3,
@@ -99,7 +100,6 @@ _Z = np.array([0.0, 0.0, 1.0])
 _HELD_STAGES = (Stage.WAIT_TARGET, Stage.COMPLETE, Stage.DONE, Stage.FAILED)
 _CONTACT_STAGES = (Stage.CONTACT, Stage.INSERT)
 _NO_EVENTS: frozenset[Event] = frozenset()
-_F64 = np.dtype(np.float64)
 _new_tuple = tuple.__new__
 """Builds a NamedTuple from a tuple of all its fields without its generated Python-level
 ``__new__`` (a frame per construction; four per cycle on the hot path)."""
@@ -334,7 +334,7 @@ class VFALController:
             ValueError: on mis-shaped inputs (the boundary contract).
         """
         twist = tool_state.twist_base_tool
-        if type(twist) is not np.ndarray or twist.dtype is not _F64:
+        if type(twist) is not np.ndarray or twist.dtype is not FLOAT64:
             twist = np.asarray(twist, dtype=np.float64)
         if twist.shape != (6,):
             raise ValueError(f"tool_state.twist_base_tool: expected shape (6,), got {twist.shape}")

@@ -45,6 +45,7 @@ from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError,
 
 from vfal.kinematics.chain import Kinematics, solve_ik
 from vfal.spatial import Pose, pose_error
+from vfal.spatial.so3 import FLOAT64
 
 FloatArray = NDArray[np.float64]
 
@@ -74,7 +75,6 @@ ON_FILTER_RAD_S = 1e-5  # and this [rad/s]
 SATURATE_MIN_RESPONSE_S = 0.15
 TRUST_STEP_RAD = 1e-3  # largest one-step IK update accepted without re-checking [rad]
 _RUCKIG_OK = (Result.Working, Result.Finished)  # (built once: pybind11 enum lookups are slow)
-_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
 
 
 def _inv_spd(A: FloatArray) -> FloatArray:
@@ -288,7 +288,7 @@ class ReferenceFilter:
         # The same damped pseudo-inverse maps the terminal twist to joint rates (the 1 mm
         # damping changes them by (1 mm / sigma)^2 ~ 1e-5 relative away from singularities).
         tw = twist_world
-        if not (type(tw) is np.ndarray and tw.dtype is _F64):  # (the robot's are, every cycle)
+        if not (type(tw) is np.ndarray and tw.dtype is FLOAT64):  # (the robot's are, every cycle)
             tw = np.asarray(tw, dtype=np.float64)
         qd = Jt.dot(A_inv.dot(tw))
         self.q_target = q_new

@@ -16,12 +16,12 @@ from numpy.typing import NDArray
 from vfal.interfaces import ToolState
 from vfal.spatial import Pose
 from vfal.spatial.pose import all_finite
+from vfal.spatial.so3 import FLOAT64
 
 if TYPE_CHECKING:
     from vfal.sim.cell import SimCell
 
 FloatArray = NDArray[np.float64]
-_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
 
 
 class SimRobot:
@@ -43,7 +43,7 @@ class SimRobot:
 
     def command(self, T_base_tool_target: Pose, twist_base_tool_terminal: FloatArray) -> None:
         tw = twist_base_tool_terminal
-        if not (type(tw) is np.ndarray and tw.dtype is _F64 and tw.shape == (6,)):
+        if not (type(tw) is np.ndarray and tw.dtype is FLOAT64 and tw.shape == (6,)):
             tw = np.asarray(twist_base_tool_terminal, dtype=np.float64).reshape(-1)
         if tw.shape != (6,):
             raise ValueError(

@@ -15,10 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from vfal.spatial.so3 import rotation_log_floats
+from vfal.spatial.so3 import FLOAT64, rotation_log_floats
 
 FloatArray = NDArray[np.float64]
-_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
 
 
 def _as_vec(x: ArrayLike, n: int, name: str) -> FloatArray:
@@ -45,8 +44,8 @@ class Pose:
         if (
             type(p) is np.ndarray
             and type(r) is np.ndarray
-            and p.dtype is _F64
-            and r.dtype is _F64
+            and p.dtype is FLOAT64
+            and r.dtype is FLOAT64
             and p.shape == (3,)
             and r.shape == (3, 3)
         ):

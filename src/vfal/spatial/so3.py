@@ -48,7 +48,9 @@ _SMALL_ANGLE_RAD = 1e-6
 _NEAR_PI_RAD = math.pi - 1e-3
 """Above this angle the axis is taken from the symmetric part (the antisymmetric one, ~2 sin
 theta, has too few significant digits left)."""
-_F64 = np.dtype(np.float64)  # native float64 (an identity test; any other dtype is converted)
+FLOAT64 = np.dtype(np.float64)
+"""The native float64 dtype: per-cycle code tests ``a.dtype is FLOAT64`` (an identity test,
+cheaper than a comparison) and converts any other dtype."""
 
 
 def exp3(x: float, y: float, z: float) -> Mat3:
@@ -296,7 +298,7 @@ def rotation_log_floats(R: FloatArray) -> tuple[float, float, float]:
     # One conversion to Python floats: indexing a NumPy matrix nine times costs more than the
     # arithmetic (the same IEEE operations either way, so the result is unchanged).
     # (A float64 array as it is: np.asarray's dtype handling costs more than the check.)
-    M = R if type(R) is np.ndarray and R.dtype is _F64 else np.asarray(R, dtype=np.float64)
+    M = R if type(R) is np.ndarray and R.dtype is FLOAT64 else np.asarray(R, dtype=np.float64)
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = M.ravel().tolist()
     cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
     cos_t = min(1.0, max(-1.0, cos_t))
