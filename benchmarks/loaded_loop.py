@@ -180,6 +180,11 @@ def session(
         "plant": fake_summary.get("plant"),
         "loadavg_1min_after": os.getloadavg()[0],
         "streaming_hops": (s.get("layout") or {}).get("streaming_hops"),
+        # The vision worker's throughput: frames estimated and per-estimate compute (a
+        # synthetic source reports none).
+        "vision_frames": (s.get("vision") or {}).get("frames"),
+        "vision_compute_p50_ms": (s.get("vision") or {}).get("compute_p50_ms"),
+        "vision_compute_max_ms": (s.get("vision") or {}).get("compute_max_ms"),
     }
 
 
@@ -220,6 +225,13 @@ def aggregate(name: str, start_move: int, runs: list[dict[str, Any]]) -> dict[st
         "command_pickup_max_ms": worst_hop("command_pickup", "max_ms"),
         "state_publish_p99_ms_worst": worst_hop("state_publish", "p99_ms"),
         "state_publish_max_ms": worst_hop("state_publish", "max_ms"),
+        "vision_frames": sum(r["vision_frames"] or 0 for r in runs),
+        "vision_frames_per_s": sum(r["vision_frames"] or 0 for r in runs)
+        / max(sum(r["duration_s"] or 0.0 for r in runs), 1e-9),
+        "vision_compute_p50_ms": float(
+            np.median([r["vision_compute_p50_ms"] or 0.0 for r in runs])
+        ),
+        "vision_compute_max_ms": worst("vision_compute_max_ms"),
         "layout_notes": sorted({n for r in runs for n in ((r["layout"] or {}).get("notes", []))}),
         "runs": runs,
     }

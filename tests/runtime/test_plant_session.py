@@ -69,10 +69,16 @@ def plant_cell(tmp_path: Path, seconds: float) -> Iterator[tuple[Path, dict[str,
         fake.kill()
 
 
+# A 60 s stream (75 s with the fakes' start and end): with the slow tests, as the one below.
+# A CI host once ended it with a controller fault 0.5 s into the task, the client on time by
+# its own clock (jitter under 3 ms, no missed deadline): a host that stalls one process for a
+# cycle, which a wall-clock test cannot rule out. The deterministic closed loop through the
+# same plant is tests/drivers/test_plant.py's, in every run.
+@pytest.mark.slow
 def test_a_replay_session_with_the_plant_ends_seated_with_every_fin_peak(tmp_path: Path) -> None:
     with plant_cell(tmp_path, 70.0) as (cell, fake):
         code, s, out = robot("--cell", str(cell), "--seconds", "60", "--json")
-    assert code == 0, out
+    assert code == 0, (fake.get("alarms"), fake.get("stalls"), out)
     assert s is not None
     assert s["stop_reason"] == "completed", s["stop_detail"]
     assert s["stages"][-3:] == ["complete", "lift", "done"]
