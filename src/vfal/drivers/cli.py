@@ -76,7 +76,7 @@ def fake_controller(
     sys.setswitchinterval(0.0005)
     netft: FakeNetFT | None = None
     contact: ContactPlant | None = None
-    netft_ports: tuple[int, int] | None = None
+    netft_kw: dict[str, Any] | None = None
     try:
         kw: dict[str, Any] = {
             "host": host,
@@ -86,14 +86,12 @@ def fake_controller(
             "protocol_version": protocol_version or (4 if force else 3),
         }
         if plant is not None:
-            contact, kw, rmi_port, netft_ports = _plant_setup(Path(plant), host, free_ports)
+            contact, kw, rmi_port, netft_kw = _plant_setup(Path(plant), host, free_ports)
         fake = FakeController(
             FakeControllerConfig(**kw, faults=FaultInjection(force_lost_at_s=force_lost_at))
         )
-        if contact is not None and netft_ports is not None:
-            netft = FakeNetFT(
-                plant_netft_model(contact, fake), port=netft_ports[0], http_port=netft_ports[1]
-            )
+        if contact is not None and netft_kw is not None:
+            netft = FakeNetFT(plant_netft_model(contact, fake), **netft_kw)
     except (ValueError, OSError) as e:
         raise typer.BadParameter(str(e), param_hint="--host/--port/--plant") from e
     rmi = FakeRMIServer(fake, rmi_port) if rmi_port is not None else None
@@ -147,9 +145,10 @@ def plant_netft_model(contact: ContactPlant, fake: FakeController) -> SensorWren
 
 def _plant_setup(
     cell_path: Path, host: str, free_ports: bool = False
-) -> tuple[ContactPlant, dict[str, Any], int | None, tuple[int, int] | None]:
-    """The plant, the fake controller's settings, its RMI port and the Net F/T's ports (RDT,
-    HTTP; None: force in the status) from a cell file (``free_ports``: every port 0)."""
+) -> tuple[ContactPlant, dict[str, Any], int | None, dict[str, Any] | None]:
+    """The plant, the fake controller's settings, its RMI port and the fake Net F/T's settings
+    (RDT and HTTP ports, and the RDT rate the cell says the sensor is set to; None: force in
+    the status) from a cell file (``free_ports``: every port 0)."""
     from vfal.drivers.cell import CellFileError, ReplayVisionSection, load_cell
 
     try:
@@ -174,8 +173,12 @@ def _plant_setup(
         "wrench_model": contact.sensor_wrench if in_status else None,
     }
     rmi_port = (0 if free_ports else ctrl.rmi_port) if ctrl.use_rmi else None
-    netft_ports = (0, 0) if free_ports else (ft.port, ft.http_port)
-    return contact, kw, rmi_port, None if in_status else netft_ports
+    netft_kw = {
+        "port": 0 if free_ports else ft.port,
+        "http_port": 0 if free_ports else ft.http_port,
+        "rate_hz": ft.sample_rate_hz,
+    }
+    return contact, kw, rmi_port, None if in_status else netft_kw
 
 
 def _latency_ms(latency_s: list[float]) -> dict[str, float | int]:

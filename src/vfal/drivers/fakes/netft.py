@@ -44,6 +44,10 @@ def calibration_xml(
     )
 
 
+IDLE_WAIT_S = 0.05
+"""Longest the serving thread sleeps in its socket between records or while idle [s]."""
+
+
 class FakeNetFT:
     """A Net F/T on 127.0.0.1: answers RDT start/stop with records at ``rate_hz``, and serves
     its calibration as ``/netftapi2.xml`` on an HTTP port of its own (``http_port``).
@@ -88,7 +92,6 @@ class FakeNetFT:
         self._ft_per_record = max(1, round(internal_rate_hz / rate_hz))
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", port))
-        self._sock.settimeout(0.001)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.requests: list[tuple[int, int]] = []
@@ -164,7 +167,16 @@ class FakeNetFT:
         k = 0
         ignored = 0
         while not self._stop.is_set():
+            # Sleeps in the socket until a request comes or the next record is due (never
+            # longer than IDLE_WAIT_S, so that close() is seen): no polling between records.
+            wait = IDLE_WAIT_S
+            if peer is not None:
+                wait = min(wait, t0 + k / self._rate_hz - time.monotonic())
             try:
+                if wait > 0.0:
+                    self._sock.settimeout(wait)
+                else:
+                    self._sock.setblocking(False)
                 data, addr = self._sock.recvfrom(64)
                 command, count = parse_rdt_request(data)
                 self.requests.append((command, count))
@@ -175,7 +187,7 @@ class FakeNetFT:
                         peer, t0, k = addr, time.monotonic(), 0
                 elif command == CMD_STOP:
                     peer = None
-            except (TimeoutError, NetFTError):
+            except (TimeoutError, BlockingIOError, NetFTError):
                 pass
             if peer is None:
                 continue
