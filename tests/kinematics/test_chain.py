@@ -1,9 +1,13 @@
 """CRX-10iA/L kinematics: the YAML's figures, finite-difference Jacobians, IK round trips."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from vfal.kinematics import Chain, load_crx10ia_l, solve_ik
+from vfal.kinematics.chain import joint_frames_reference
 from vfal.spatial import Pose, pose_error
 
 
@@ -35,6 +39,54 @@ def test_jacobian_matches_finite_differences(chain: Chain) -> None:
             Jfd[:, i] = pose_error(chain.fk(q + dq), T0) / h
         # Central differences would do better; forward ones err by O(h * |d2 fk|) ~ 1e-6.
         assert np.allclose(J, Jfd, atol=1e-5)
+
+
+def _assert_frames_equal(chain: Chain, q: np.ndarray) -> None:
+    o, a, T = chain.joint_frames(q)
+    o_ref, a_ref, T_ref = joint_frames_reference(chain, q)
+    # The same products summed in another order: a few float64 roundings of unit-size terms
+    # (1e-15 is 4.5 ulp of 1.0; a wrong sign or a swapped column is off by order 1).
+    assert np.allclose(o, o_ref, rtol=0, atol=1e-15)
+    assert np.allclose(a, a_ref, rtol=0, atol=1e-15)
+    assert np.allclose(T.position_m, T_ref.position_m, rtol=0, atol=1e-15)
+    assert np.allclose(T.rotation, T_ref.rotation, rtol=0, atol=1e-15)
+    T_fk, J = chain.fk_jacobian(q)
+    assert np.array_equal(T_fk.position_m, T.position_m)
+    J_ref = np.zeros((6, len(q)))
+    for i in range(len(q)):
+        J_ref[:3, i] = np.cross(a_ref[i], T_ref.position_m - o_ref[i])
+        J_ref[3:, i] = a_ref[i]
+    assert np.allclose(J, J_ref, rtol=0, atol=1e-15)
+
+
+def test_float_kinematics_match_the_matrix_products(chain: Chain) -> None:
+    """The float implementation (coordinate-axis joints: two columns turned per joint) against
+    the joint-by-joint matrix products, on the CRX with a base placement and a tool."""
+    rng = np.random.default_rng(7)
+    base = Pose(np.array([0.1, -0.2, 0.3]), Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix())
+    tool = Pose(np.array([0.12, 0.01, -0.02]), Rotation.from_rotvec([0.1, 0.4, 0]).as_matrix())
+    placed = Chain(chain.spec, tool, base)
+    for _ in range(50):
+        _assert_frames_equal(placed, rng.uniform(-np.pi, np.pi, 6))
+
+
+def test_float_kinematics_of_arbitrary_axes_match_the_matrix_products(chain: Chain) -> None:
+    """Joints whose axes are no coordinate axis take the full Rodrigues path; negative-axis
+    joints (the CRX's J3-J6) and a mix of both are covered too."""
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        axes = rng.normal(size=(6, 3))
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        axes[rng.integers(6)] = [0.0, 0.0, -1.0]
+        spec = replace(
+            chain.spec,
+            joints=tuple(
+                replace(j, axis=ax) for j, ax in zip(chain.spec.joints, axes, strict=True)
+            ),
+        )
+        skew = Chain(spec, chain.T_flange_tool)
+        for _ in range(10):
+            _assert_frames_equal(skew, rng.uniform(-np.pi, np.pi, 6))
 
 
 def test_ik_round_trip(chain: Chain) -> None:

@@ -8,6 +8,7 @@ MuJoCo's forward kinematics and Jacobian agree with these.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any, NamedTuple, Protocol
@@ -17,7 +18,8 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from vfal.spatial import Pose, cross3, pose_error
+from vfal.spatial import Pose, pose_error
+from vfal.spatial.pose import pose_from_arrays
 
 FloatArray = NDArray[np.float64]
 
@@ -144,6 +146,59 @@ def _axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
     )
 
 
+def _coordinate_axis(axis: FloatArray) -> tuple[int, float] | None:
+    """(i, sign) if ``axis`` is exactly sign * e_i (every joint of the CRX), else None."""
+    nonzero = [i for i in range(3) if axis[i] != 0.0]
+    if len(nonzero) == 1 and abs(axis[nonzero[0]]) == 1.0:
+        return nonzero[0], float(axis[nonzero[0]])
+    return None
+
+
+def _rotate_columns(
+    cols: list[list[float]], axis: FloatArray, plan: tuple[int, float] | None, c: float, s: float
+) -> list[list[float]]:
+    """The columns of R @ R_axis(angle) from R's columns (``c``, ``s``: the angle's cosine and
+    sine), in Python floats.
+
+    About sign * e_i, only the two other columns change: with (j, k) the cyclic successors of i,
+    col_j' = c col_j + sign s col_k and col_k' = -sign s col_j + c col_k (Rodrigues' formula with
+    a coordinate axis). Any other axis: the full Rodrigues matrix, column by column."""
+    if plan is not None:
+        i, sign = plan
+        j, k = (i + 1) % 3, (i + 2) % 3
+        a, b, ss = cols[j], cols[k], sign * s
+        out = list(cols)
+        out[j] = [c * a[0] + ss * b[0], c * a[1] + ss * b[1], c * a[2] + ss * b[2]]
+        out[k] = [c * b[0] - ss * a[0], c * b[1] - ss * a[1], c * b[2] - ss * a[2]]
+        return out
+    x, y, z = float(axis[0]), float(axis[1]), float(axis[2])
+    C = 1.0 - c
+    Rj = (
+        (c + x * x * C, x * y * C - z * s, x * z * C + y * s),
+        (y * x * C + z * s, c + y * y * C, y * z * C - x * s),
+        (z * x * C - y * s, z * y * C + x * s, c + z * z * C),
+    )
+    return [[sum(cols[m][r] * Rj[m][n] for m in range(3)) for r in range(3)] for n in range(3)]
+
+
+def joint_frames_reference(
+    chain: Chain, q: ArrayLike
+) -> tuple[list[FloatArray], list[FloatArray], Pose]:
+    """:meth:`Chain.joint_frames` as NumPy matrix products, joint by joint: the readable
+    statement of the kinematics that the float implementation is tested against."""
+    qv = chain._check_q(q)
+    R = chain.T_world_base.rotation.copy()
+    p = chain.T_world_base.position_m.copy()
+    origins, axes = [], []
+    for j, qi in zip(chain.spec.joints, qv, strict=True):
+        p = p + R @ j.origin_m
+        R = R @ _axis_angle_matrix(j.axis, qi)
+        origins.append(p)
+        axes.append(R @ j.axis)
+    T_world_flange = Pose(p + R @ chain.spec.flange_offset_m, R)
+    return origins, axes, T_world_flange @ chain.T_flange_tool
+
+
 class Kinematics(Protocol):
     """What IK needs: forward kinematics, the geometric Jacobian and joint limits."""
 
@@ -175,6 +230,14 @@ class Chain:
         self.spec = spec
         self.T_flange_tool = T_flange_tool
         self.T_world_base = T_world_base if T_world_base is not None else Pose.identity()
+        # The per-call kinematics run in Python floats (a 3x3 NumPy product costs about a
+        # microsecond of dispatch, most of a joint's work): each joint's origin, axis and
+        # whether the axis is a coordinate axis, as floats, once.
+        self._joint_plan = [
+            (j.origin_m.tolist(), j.axis, j.axis.tolist(), _coordinate_axis(j.axis))
+            for j in spec.joints
+        ]
+        self._flange_offset = spec.flange_offset_m.tolist()
 
     @property
     def lower_rad(self) -> FloatArray:
@@ -190,35 +253,68 @@ class Chain:
             raise ValueError(f"q: expected shape ({self.spec.n},), got {np.shape(q)}")
         return a
 
+    def _frames_floats(
+        self, q: ArrayLike
+    ) -> tuple[list[list[float]], list[list[float]], list[list[float]], list[float]]:
+        """Joint origins and axes (world frame), the flange's rotation columns and origin, in
+        Python floats (what :func:`joint_frames_reference` computes with matrices)."""
+        qv = self._check_q(q).tolist()
+        cols = self.T_world_base.rotation.T.tolist()  # the columns of R
+        p = self.T_world_base.position_m.tolist()
+        origins, axes = [], []
+        for (o, axis, axis_f, plan), qi in zip(self._joint_plan, qv, strict=True):
+            c0, c1, c2 = cols
+            p = [p[r] + c0[r] * o[0] + c1[r] * o[1] + c2[r] * o[2] for r in range(3)]
+            cols = _rotate_columns(cols, axis, plan, math.cos(qi), math.sin(qi))
+            origins.append(p)
+            if plan is not None:  # R_axis leaves its own axis alone: sign * column i
+                i, sign = plan
+                axes.append([sign * cols[i][0], sign * cols[i][1], sign * cols[i][2]])
+            else:
+                c0, c1, c2 = cols
+                axes.append(
+                    [c0[r] * axis_f[0] + c1[r] * axis_f[1] + c2[r] * axis_f[2] for r in range(3)]
+                )
+        f = self._flange_offset
+        c0, c1, c2 = cols
+        p_flange = [p[r] + c0[r] * f[0] + c1[r] * f[1] + c2[r] * f[2] for r in range(3)]
+        return origins, axes, cols, p_flange
+
+    def _tool_pose(self, cols: list[list[float]], p_flange: list[float]) -> Pose:
+        T_world_flange = pose_from_arrays(np.array(p_flange), np.array(cols).T)
+        return T_world_flange @ self.T_flange_tool
+
     def joint_frames(self, q: ArrayLike) -> tuple[list[FloatArray], list[FloatArray], Pose]:
         """World-frame joint origins (3,), joint axes (3,) and the tool pose."""
-        qv = self._check_q(q)
-        R = self.T_world_base.rotation.copy()
-        p = self.T_world_base.position_m.copy()
-        origins, axes = [], []
-        for j, qi in zip(self.spec.joints, qv, strict=True):
-            p = p + R @ j.origin_m
-            R = R @ _axis_angle_matrix(j.axis, qi)
-            origins.append(p)
-            axes.append(R @ j.axis)
-        T_world_flange = Pose(p + R @ self.spec.flange_offset_m, R)
-        return origins, axes, T_world_flange @ self.T_flange_tool
+        origins, axes, cols, p_flange = self._frames_floats(q)
+        return (
+            [np.array(o) for o in origins],
+            [np.array(a) for a in axes],
+            self._tool_pose(cols, p_flange),
+        )
 
     def fk(self, q: ArrayLike) -> Pose:
         """Tool pose in the world frame."""
-        return self.joint_frames(q)[2]
+        _, _, cols, p_flange = self._frames_floats(q)
+        return self._tool_pose(cols, p_flange)
 
     def jacobian(self, q: ArrayLike) -> FloatArray:
         """Geometric Jacobian (6, n) of the tool point: rows [v (3); w (3)] in the world frame."""
         return self.fk_jacobian(q)[1]
 
     def fk_jacobian(self, q: ArrayLike) -> tuple[Pose, FloatArray]:
-        origins, axes, T = self.joint_frames(q)
-        J = np.zeros((6, self.spec.n))
-        for i, (o, a) in enumerate(zip(origins, axes, strict=True)):
-            J[:3, i] = cross3(a, T.position_m - o)
-            J[3:, i] = a
-        return T, J
+        origins, axes, cols, p_flange = self._frames_floats(q)
+        T = self._tool_pose(cols, p_flange)
+        t0, t1, t2 = T.position_m.tolist()
+        rows: list[list[float]] = [[], [], [], [], [], []]
+        for o, a in zip(origins, axes, strict=True):
+            d0, d1, d2 = t0 - o[0], t1 - o[1], t2 - o[2]  # joint origin to the tool point
+            a0, a1, a2 = a
+            for r, v in enumerate(
+                (a1 * d2 - a2 * d1, a2 * d0 - a0 * d2, a0 * d1 - a1 * d0, a0, a1, a2)
+            ):
+                rows[r].append(v)
+        return T, np.array(rows)
 
 
 class IKResult(NamedTuple):
