@@ -170,6 +170,11 @@ def session(
         "client_faults": s.get("alarms", []),
         "alarms": alarms,
         "motn_603": alarms.count("MOTN-603"),
+        # What the fake said and when [s into its session], and what the client saw of the
+        # sequence: a status it never received, or a command it never sent, ends in MOTN-603.
+        "alarm_details": [(a["code"], a["message"], a["time_s"]) for a in fake_summary["alarms"]],
+        "sequence_gaps": s.get("sequence_gaps"),
+        "command_timeouts": s.get("command_timeouts"),
         "fake_stalls": fake_summary["stalls"],
         "fake_scheduling": "SCHED_FIFO 70" if fake_policy == os.SCHED_FIFO else "SCHED_OTHER",
         "command_latency_ms": fake_summary.get("command_latency_ms"),
