@@ -72,6 +72,14 @@ def test_a_straight_push_shows_one_peak_per_fin_then_seats() -> None:
     # 5 mm above the entry.
     assert np.all(plant.tool_wrench(_at(2e-4, plant.nut.p.head_depth_m - 1e-4)) == 0.0)
     assert plant.state is NutState.RELEASED and plant.insertions == 1
+    # Pressed down again before rising away, the tool bears on the seated nut: the gripper's
+    # spring against the head on the plate, 1 mm past the seat: 20 N/mm x 1 mm (1e-9 N: the
+    # frames' rounding), still the same one insertion; lifted off it, no force again.
+    seat = plant.depth_m
+    w = plant.tool_wrench(_at(2e-4, seat + 1e-3))
+    np.testing.assert_allclose(w[:3], [0, 0, -plant.config.axial_stiffness_n_m * 1e-3], atol=1e-9)
+    assert plant.state is NutState.RELEASED and plant.insertions == 1
+    assert np.all(plant.tool_wrench(_at(2e-4, seat - 1e-4)) == 0.0)
     plant.tool_wrench(_at(0.0, -0.006))
     assert plant.state is NutState.FREE and plant.fins_through() == 0
 

@@ -29,7 +29,11 @@ depth ``d_tcp`` below the entry along the hole's +z and lateral offset ``e_tcp``
 * **Ejected**: a lateral spring force above ``eject_lateral_force_n`` pops the nut out of the
   gripper (the simulator's ``ejected``); no force until a fresh nut is loaded.
 * **Released**: a seated nut is left in the hole once the tool pulls back from it (the bowl
-  lets go, as the paper's does); no force.
+  lets go, as the paper's does); no force while the tool is above the seated nut, but pressed
+  down onto it again (deeper than where it was released, before rising to the reload height)
+  the tool bears on the seated nut, whose head is on the plate: the gripper's axial spring
+  ``-k_ax (d_tcp - d)`` again, as while seated (a controller whose contact loop lifts the tool
+  off the nut for a moment still finds it there).
 
 A fresh nut (the fin model reset) is loaded when the tool rises ``reload_height_m`` above the
 entry after a release or an ejection, so that a session can repeat the task. Counters:
@@ -206,6 +210,9 @@ class ContactPlant:
             if d_tcp < -c.reload_height_m:
                 self.nut.reset()
                 self.state, self.depth_m = NutState.FREE, 0.0
+            elif self.state is NutState.RELEASED and d_tcp > self.depth_m:
+                # Pressing the released nut: seated, it goes no deeper.
+                return np.array([0.0, 0.0, -c.axial_stiffness_n_m * (d_tcp - self.depth_m)])
             return zero
         e_norm = float(np.linalg.norm(e_tcp))
         if d_tcp <= 0.0 and self.state is not NutState.IN_HOLE:
