@@ -174,6 +174,7 @@ def session(
         # sequence: a status it never received, or a command it never sent, ends in MOTN-603.
         "alarm_details": [(a["code"], a["message"], a["time_s"]) for a in fake_summary["alarms"]],
         "sequence_gaps": s.get("sequence_gaps"),
+        "commands_after_alarm": fake_summary.get("commands_after_alarm"),
         "command_timeouts": s.get("command_timeouts"),
         "fake_stalls": fake_summary["stalls"],
         "fake_scheduling": "SCHED_FIFO 70" if fake_policy == os.SCHED_FIFO else "SCHED_OTHER",

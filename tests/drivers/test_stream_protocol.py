@@ -162,3 +162,36 @@ def test_a_ready_drop_without_an_error_stops_the_stream(chain: Chain) -> None:
         assert fake.commands_while_not_ready <= 3
         assert client._last_command_sent  # is_last went out (the controller ignores it then)
         assert fake.stop_received
+
+
+def test_a_command_after_a_motn_603_is_recorded_with_its_lateness() -> None:
+    """A reply that misses its slot ends the commanding (MOTN-603); when it then arrives, no
+    slot takes it and ``commands_too_late`` does not count it, so the fake records it apart,
+    with how long after its status it came (a late reply, not one never sent)."""
+    import socket
+    import time
+
+    with FakeController() as fake, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.settimeout(1.0)
+        s.sendto(pk.StartPacket(version_no=3).to_bytes(), fake.address)
+        last = None
+        for _ in range(20):  # answer 20 statuses on time: motion under way
+            last = pk.decode_robot_packet(s.recv(2048))
+            assert isinstance(last, pk.StatusPacket)
+            pos = np.zeros(pk.N_AXES)
+            pos[:6] = last.joint_angle_deg[:6]
+            cmd = pk.CommandPacket(last.sequence_no, pos, pk.JOINT_DATA_STYLE, version_no=3)
+            s.sendto(cmd.to_bytes(), fake.address)
+        late = pk.decode_robot_packet(s.recv(2048))  # ... and hold this one back
+        assert isinstance(late, pk.StatusPacket)
+        assert wait_until(lambda: "MOTN-603" in fake.alarm_codes())
+        time.sleep(0.05)
+        pos = np.zeros(pk.N_AXES)
+        pos[:6] = late.joint_angle_deg[:6]
+        cmd = pk.CommandPacket(late.sequence_no, pos, pk.JOINT_DATA_STYLE, version_no=3)
+        s.sendto(cmd.to_bytes(), fake.address)
+        assert wait_until(lambda: len(fake.commands_after_alarm) == 1)
+    seq, latency_s = fake.commands_after_alarm[0]
+    # Sent 50 ms after the alarm, which came at least one 8 ms cycle after its status.
+    assert seq == late.sequence_no and latency_s > 0.05 + 0.008
+    assert fake.commands_too_late == 0

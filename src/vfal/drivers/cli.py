@@ -127,6 +127,10 @@ def fake_controller(
             ],
             "stalls": fake.stalls,
             "commands_too_late": fake.commands_too_late,
+            # The first commands after an alarm: (sequence, latency [ms]).
+            "commands_after_alarm": [
+                (seq, round(lat * 1e3, 3)) for seq, lat in fake.commands_after_alarm[:5]
+            ],
             "command_latency_ms": _latency_ms(fake.command_latency_s),
         }
         if contact is not None:

@@ -215,6 +215,9 @@ class FakeController(SocketThread):
         # their slot had passed (MOTN-603 unless a later one fills it).
         self.command_latency_s: list[float] = []
         self.commands_too_late = 0
+        # (sequence, arrival minus its status's send time [s]) of each command that came after
+        # an alarm had stopped the commanding (not counted above: no slot takes it).
+        self.commands_after_alarm: list[tuple[int, float]] = []
         self.capability_request_ids: list[int] = []
         self.packet_log: list[int] = []  # the type of every client packet parsed, in order
         self._q = self._settled(np.deg2rad(np.array(self.config.q_init_deg, float)))
@@ -396,6 +399,11 @@ class FakeController(SocketThread):
                     self._active = False
         elif isinstance(pkt, pk.CommandPacket):
             if not (self._active and addr == self._peer and self._accepting):
+                t_sent = self._status_sent_s.get(pkt.sequence_no)
+                if self._active and addr == self._peer and self.alarms and t_sent is not None:
+                    # A command that came after an alarm had ended the commanding: how late it
+                    # was tells a MOTN-603 from a late reply from one never sent.
+                    self.commands_after_alarm.append((pkt.sequence_no, time.monotonic() - t_sent))
                 return
             if not self._ready(time.monotonic()):
                 self.commands_while_not_ready += 1
