@@ -108,9 +108,22 @@ def _fake_summary(fake: subprocess.Popen[str], seconds: float) -> str:
     return fake.communicate(timeout=seconds + FAKE_EXTRA_S + 10.0)[0]
 
 
+def steal_s() -> float | None:
+    """CPU time the hypervisor took from this virtual machine's CPUs, all of them, since boot
+    [s] (``steal`` in /proc/stat; None where there is none to read). Every thread of the
+    session stalls while its CPU is stolen, whatever its priority."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def session(
     seconds: float, start_move: int, layout: dict[str, Any], fake_priority: str, cell: str
 ) -> dict[str, Any]:
+    steal0 = steal_s()
     cmd = [sys.executable, "-m", "vfal.drivers.cli", "fake-controller"]
     if cell == "plant":
         cmd += ["--plant", str(CELLS[cell]), "--free-ports"]
@@ -185,6 +198,7 @@ def session(
         "fin_peaks": [t.get("fin_peaks") for t in s.get("tasks", []) if t.get("end")],
         "plant": fake_summary.get("plant"),
         "loadavg_1min_after": os.getloadavg()[0],
+        "cpu_steal_s": None if steal0 is None or (st := steal_s()) is None else st - steal0,
         "streaming_hops": (s.get("layout") or {}).get("streaming_hops"),
         # The vision worker's throughput: frames estimated and per-estimate compute (a
         # synthetic source reports none).
@@ -231,6 +245,7 @@ def aggregate(name: str, start_move: int, runs: list[dict[str, Any]]) -> dict[st
         "command_pickup_max_ms": worst_hop("command_pickup", "max_ms"),
         "state_publish_p99_ms_worst": worst_hop("state_publish", "p99_ms"),
         "state_publish_max_ms": worst_hop("state_publish", "max_ms"),
+        "cpu_steal_s": [r["cpu_steal_s"] for r in runs],
         "vision_frames": sum(r["vision_frames"] or 0 for r in runs),
         "vision_frames_per_s": sum(r["vision_frames"] or 0 for r in runs)
         / max(sum(r["duration_s"] or 0.0 for r in runs), 1e-9),
