@@ -192,6 +192,7 @@ def test_a_command_after_a_motn_603_is_recorded_with_its_lateness() -> None:
         s.sendto(cmd.to_bytes(), fake.address)
         assert wait_until(lambda: len(fake.commands_after_alarm) == 1)
     seq, latency_s = fake.commands_after_alarm[0]
-    # Sent 50 ms after the alarm, which came at least one 8 ms cycle after its status.
-    assert seq == late.sequence_no and latency_s > 0.05 + 0.008
+    # Sent 50 ms after the alarm was seen, and the alarm came after its status was sent (a
+    # cycle later on time; less when the fake's own tick for the status ran late).
+    assert seq == late.sequence_no and latency_s > 0.05
     assert fake.commands_too_late == 0
