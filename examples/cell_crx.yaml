@@ -14,6 +14,7 @@ controller:
   command_mode: joint    # joint | cartesian, fixed for the session
   start_move: 9          # commands buffered before motion [1, 9], 8 ms each: 9 holds on a loaded host
   limit_margin: 0.95     # fraction of the controller's velocity/acceleration/jerk tables used
+  reply_timeout_s: 0.5   # wait for a query's reply and the first status after start [s]
   # Cartesian mode only: the robot base in the active user frame, the UTOOL in the tool frame.
   T_userframe_base: {xyz_m: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}
   T_tool_utool: {xyz_m: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}

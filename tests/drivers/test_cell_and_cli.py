@@ -30,6 +30,11 @@ def test_example_cell_loads_and_names_only_loopback() -> None:
     assert {h for h, _, _ in cell.addresses()} == {"127.0.0.1"}
     sm = cell.controller.stream_motion(request_force=cell.ft.source == "stream_motion")
     assert sm.host == "127.0.0.1" and sm.request_force
+    assert sm.reply_timeout_s == cell.controller.reply_timeout_s == 0.5  # the default
+    data = example()
+    data["controller"]["reply_timeout_s"] = 2.0
+    sm = cell_from_dict(data, "cell.yaml").controller.stream_motion(request_force=False)
+    assert sm.reply_timeout_s == 2.0
 
 
 @pytest.mark.parametrize(
@@ -39,6 +44,7 @@ def test_example_cell_loads_and_names_only_loopback() -> None:
         (lambda d: d["controller"].update(port=70000), "controller.port = 70000"),
         (lambda d: d["controller"].update(command_mode="velocity"), "controller.command_mode"),
         (lambda d: d["controller"].update(prot=1), "controller.prot = 1: unknown field"),
+        (lambda d: d["controller"].update(reply_timeout_s=0.0), "controller.reply_timeout_s = 0.0"),
         (lambda d: d["safety"].update(tcp_speed_m_s=3.0), "allowed range (0.0, 0.75]"),
         (lambda d: d["ft"].update(source="netft"), "needs ft.host"),
         (lambda d: d.pop("controller"), "controller"),

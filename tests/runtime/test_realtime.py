@@ -234,7 +234,10 @@ def cell_yaml(
         data["controller"]["rmi_port"] = rmi.port
     else:
         data["controller"]["use_rmi"] = False
-    # Shared 2-core machine: a 0.1-0.2 s scheduling hiccup is not what these tests are about.
+    # Shared 2-core machine: a 0.1-0.2 s scheduling hiccup is not what these tests are about,
+    # nor the in-process fake's thread starved for 0.5 s before its first status (seen with
+    # two busy loops on the cores).
+    data["controller"]["reply_timeout_s"] = 2.0
     data["runtime"] = {"max_late_s": 0.2, "max_state_age_s": 0.3}
     data["safety"]["force"]["max_wrench_age_s"] = 0.3
     for path, value in edits.items():

@@ -71,6 +71,8 @@ class ControllerSection(StrictModel):
             gave MOTN-603 in 3 of 3 sessions there, and 6 or 9 stopped on the loop's own
             watchdog instead.
         limit_margin: Fraction of the controller's threshold tables used (0, 1].
+        reply_timeout_s: How long to wait for a query's reply and for the first status after
+            the start packet (0, 10] s (0.5: a controller answers within a cycle or two).
         T_userframe_base: Robot base in the controller's active user frame (Cartesian mode).
         T_tool_utool: The controller's active UTOOL in the project's tool frame.
     """
@@ -82,6 +84,7 @@ class ControllerSection(StrictModel):
     command_mode: Literal["joint", "cartesian"] = "joint"
     start_move: int = 3
     limit_margin: float = Field(default=0.95, gt=0.0, le=1.0)
+    reply_timeout_s: float = Field(default=0.5, gt=0.0, le=10.0)
     T_userframe_base: PoseConfig = PoseConfig()
     T_tool_utool: PoseConfig = PoseConfig()
 
@@ -102,6 +105,7 @@ class ControllerSection(StrictModel):
             command_mode=self.command_mode,
             start_move=self.start_move,
             limit_margin=self.limit_margin,
+            reply_timeout_s=self.reply_timeout_s,
             request_force=request_force,
             T_userframe_base=self.T_userframe_base,
             T_tool_utool=self.T_tool_utool,
