@@ -360,7 +360,7 @@ def test_stale_sensor_in_a_session_stops_within_a_bounded_time(tmp_path: Path) -
     with fake_for_cell(faults=faults) as fake, FakeRMIServer(fake) as rmi:
         cell = cell_yaml(tmp_path, fake, rmi, safety__force__max_wrench_age_s=age_s)
         code, s, out = robot("--cell", str(cell), "--seconds", "5", "--json")
-        assert wait_until(lambda: fake.stop_received)
+        assert wait_until(lambda: fake.stop_received), (fake.stop_packets_received, out)
     assert code == 1, out  # a fault
     assert s is not None and s["stop_reason"] == "stale_wrench"
     wd = s["watchdog"]
