@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vfal.kinematics import Chain, load_crx10ia_l, solve_ik
-from vfal.kinematics.chain import joint_frames_reference
+from vfal.kinematics.chain import _axis_angle, joint_frames_reference
 from vfal.spatial import Pose, pose_error
 
 
@@ -86,7 +86,14 @@ def test_float_kinematics_of_arbitrary_axes_match_the_matrix_products(chain: Cha
         )
         skew = Chain(spec, chain.T_flange_tool)
         for _ in range(10):
-            _assert_frames_equal(skew, rng.uniform(-np.pi, np.pi, 6))
+            q = rng.uniform(-np.pi, np.pi, 6)
+            _assert_frames_equal(skew, q)
+            # The Rodrigues matrix both sides share, against scipy's rotation vector (entries
+            # of unit size computed two ways: a few ulps; a wrong sign is off by order 1).
+            for ax, qi in zip(axes, q, strict=True):
+                R = np.array(_axis_angle(ax.tolist(), float(qi))).reshape(3, 3)
+                R_ref = Rotation.from_rotvec(ax * qi).as_matrix()
+                assert np.allclose(R, R_ref, rtol=0, atol=2e-15)
 
 
 def test_ik_round_trip(chain: Chain) -> None:

@@ -9,6 +9,7 @@ MuJoCo's forward kinematics and Jacobian agree with these.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any, NamedTuple, Protocol
@@ -20,6 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from vfal.spatial import Pose, pose_error
 from vfal.spatial.pose import pose_from_arrays
+from vfal.spatial.so3 import Mat3, mat_mul, mat_vec
 
 FloatArray = NDArray[np.float64]
 
@@ -133,16 +135,21 @@ def arm_spec_from_dict(d: dict[str, Any]) -> ArmSpec:
     )
 
 
-def _axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
+def _axis_angle(axis: Sequence[float], angle: float) -> Mat3:
+    """Rodrigues: the rotation by ``angle`` [rad] about the unit ``axis``, row-major floats."""
     x, y, z = axis
-    c, s = np.cos(angle), np.sin(angle)
+    c, s = math.cos(angle), math.sin(angle)
     C = 1.0 - c
-    return np.array(
-        [
-            [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-            [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
-        ]
+    return (
+        c + x * x * C,
+        x * y * C - z * s,
+        x * z * C + y * s,
+        y * x * C + z * s,
+        c + y * y * C,
+        y * z * C - x * s,
+        z * x * C - y * s,
+        z * y * C + x * s,
+        c + z * z * C,
     )
 
 
@@ -154,31 +161,18 @@ def _coordinate_axis(axis: FloatArray) -> tuple[int, float] | None:
     return None
 
 
-def _rotate_columns(
-    cols: list[list[float]], axis: FloatArray, plan: tuple[int, float] | None, c: float, s: float
-) -> list[list[float]]:
-    """The columns of R @ R_axis(angle) from R's columns (``c``, ``s``: the angle's cosine and
-    sine), in Python floats.
-
-    About sign * e_i, only the two other columns change: with (j, k) the cyclic successors of i,
-    col_j' = c col_j + sign s col_k and col_k' = -sign s col_j + c col_k (Rodrigues' formula with
-    a coordinate axis). Any other axis: the full Rodrigues matrix, column by column."""
-    if plan is not None:
-        i, sign = plan
-        j, k = (i + 1) % 3, (i + 2) % 3
-        a, b, ss = cols[j], cols[k], sign * s
-        out = list(cols)
-        out[j] = [c * a[0] + ss * b[0], c * a[1] + ss * b[1], c * a[2] + ss * b[2]]
-        out[k] = [c * b[0] - ss * a[0], c * b[1] - ss * a[1], c * b[2] - ss * a[2]]
-        return out
-    x, y, z = float(axis[0]), float(axis[1]), float(axis[2])
-    C = 1.0 - c
-    Rj = (
-        (c + x * x * C, x * y * C - z * s, x * z * C + y * s),
-        (y * x * C + z * s, c + y * y * C, y * z * C - x * s),
-        (z * x * C - y * s, z * y * C + x * s, c + z * z * C),
-    )
-    return [[sum(cols[m][r] * Rj[m][n] for m in range(3)) for r in range(3)] for n in range(3)]
+def _turned(R: Mat3, i: int, ss: float, c: float) -> Mat3:
+    """R @ R_axis(angle) about sign * e_i (``c``: the angle's cosine, ``ss``: sign times its
+    sine), R row-major. Only columns j, k, the cyclic successors of i, change:
+    col_j' = c col_j + ss col_k and col_k' = c col_k - ss col_j (Rodrigues' formula with a
+    coordinate axis, a third of :func:`vfal.spatial.so3.mat_mul`'s arithmetic)."""
+    j, k = (i + 1) % 3, (i + 2) % 3
+    out = list(R)
+    for r in (0, 3, 6):
+        a, b = R[r + j], R[r + k]
+        out[r + j] = c * a + ss * b
+        out[r + k] = c * b - ss * a
+    return tuple(out)
 
 
 def joint_frames_reference(
@@ -192,7 +186,7 @@ def joint_frames_reference(
     origins, axes = [], []
     for j, qi in zip(chain.spec.joints, qv, strict=True):
         p = p + R @ j.origin_m
-        R = R @ _axis_angle_matrix(j.axis, qi)
+        R = R @ np.array(_axis_angle(j.axis.tolist(), float(qi))).reshape(3, 3)
         origins.append(p)
         axes.append(R @ j.axis)
     T_world_flange = Pose(p + R @ chain.spec.flange_offset_m, R)
@@ -230,14 +224,14 @@ class Chain:
         self.spec = spec
         self.T_flange_tool = T_flange_tool
         self.T_world_base = T_world_base if T_world_base is not None else Pose.identity()
-        # The per-call kinematics run in Python floats (a 3x3 NumPy product costs about a
-        # microsecond of dispatch, most of a joint's work): each joint's origin, axis and
-        # whether the axis is a coordinate axis, as floats, once.
+        # The per-call kinematics run in Python floats (vfal.spatial.so3's; a 3x3 NumPy
+        # product costs about a microsecond of dispatch, most of a joint's work): each joint's
+        # origin and axis as floats, and whether the axis is a coordinate axis, once.
         self._joint_plan = [
-            (j.origin_m.tolist(), j.axis, j.axis.tolist(), _coordinate_axis(j.axis))
+            (tuple(j.origin_m.tolist()), tuple(j.axis.tolist()), _coordinate_axis(j.axis))
             for j in spec.joints
         ]
-        self._flange_offset = spec.flange_offset_m.tolist()
+        self._flange_offset = tuple(spec.flange_offset_m.tolist())
 
     @property
     def lower_rad(self) -> FloatArray:
@@ -255,56 +249,53 @@ class Chain:
 
     def _frames_floats(
         self, q: ArrayLike
-    ) -> tuple[list[list[float]], list[list[float]], list[list[float]], list[float]]:
-        """Joint origins and axes (world frame), the flange's rotation columns and origin, in
-        Python floats (what :func:`joint_frames_reference` computes with matrices)."""
+    ) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]], Mat3, tuple[float, ...]]:
+        """Joint origins and axes (world frame), the flange's rotation (row-major) and origin,
+        in Python floats (what :func:`joint_frames_reference` computes with matrices)."""
         qv = self._check_q(q).tolist()
-        cols = self.T_world_base.rotation.T.tolist()  # the columns of R
-        p = self.T_world_base.position_m.tolist()
-        origins, axes = [], []
-        for (o, axis, axis_f, plan), qi in zip(self._joint_plan, qv, strict=True):
-            c0, c1, c2 = cols
-            p = [p[r] + c0[r] * o[0] + c1[r] * o[1] + c2[r] * o[2] for r in range(3)]
-            cols = _rotate_columns(cols, axis, plan, math.cos(qi), math.sin(qi))
+        R: Mat3 = tuple(self.T_world_base.rotation.ravel().tolist())
+        p: tuple[float, ...] = tuple(self.T_world_base.position_m.tolist())
+        origins: list[tuple[float, ...]] = []
+        axes: list[tuple[float, ...]] = []
+        for (o, axis, plan), qi in zip(self._joint_plan, qv, strict=True):
+            dx, dy, dz = mat_vec(R, *o)
+            p = (p[0] + dx, p[1] + dy, p[2] + dz)
             origins.append(p)
             if plan is not None:  # R_axis leaves its own axis alone: sign * column i
                 i, sign = plan
-                axes.append([sign * cols[i][0], sign * cols[i][1], sign * cols[i][2]])
+                R = _turned(R, i, sign * math.sin(qi), math.cos(qi))
+                axes.append((sign * R[i], sign * R[3 + i], sign * R[6 + i]))
             else:
-                c0, c1, c2 = cols
-                axes.append(
-                    [c0[r] * axis_f[0] + c1[r] * axis_f[1] + c2[r] * axis_f[2] for r in range(3)]
-                )
-        f = self._flange_offset
-        c0, c1, c2 = cols
-        p_flange = [p[r] + c0[r] * f[0] + c1[r] * f[1] + c2[r] * f[2] for r in range(3)]
-        return origins, axes, cols, p_flange
+                R = mat_mul(R, _axis_angle(axis, qi))
+                axes.append(mat_vec(R, *axis))
+        fx, fy, fz = mat_vec(R, *self._flange_offset)
+        return origins, axes, R, (p[0] + fx, p[1] + fy, p[2] + fz)
 
-    def _tool_pose(self, cols: list[list[float]], p_flange: list[float]) -> Pose:
-        T_world_flange = pose_from_arrays(np.array(p_flange), np.array(cols).T)
+    def _tool_pose(self, R: Mat3, p_flange: tuple[float, ...]) -> Pose:
+        T_world_flange = pose_from_arrays(np.array(p_flange), np.array(R).reshape(3, 3))
         return T_world_flange @ self.T_flange_tool
 
     def joint_frames(self, q: ArrayLike) -> tuple[list[FloatArray], list[FloatArray], Pose]:
         """World-frame joint origins (3,), joint axes (3,) and the tool pose."""
-        origins, axes, cols, p_flange = self._frames_floats(q)
+        origins, axes, R, p_flange = self._frames_floats(q)
         return (
             [np.array(o) for o in origins],
             [np.array(a) for a in axes],
-            self._tool_pose(cols, p_flange),
+            self._tool_pose(R, p_flange),
         )
 
     def fk(self, q: ArrayLike) -> Pose:
         """Tool pose in the world frame."""
-        _, _, cols, p_flange = self._frames_floats(q)
-        return self._tool_pose(cols, p_flange)
+        _, _, R, p_flange = self._frames_floats(q)
+        return self._tool_pose(R, p_flange)
 
     def jacobian(self, q: ArrayLike) -> FloatArray:
         """Geometric Jacobian (6, n) of the tool point: rows [v (3); w (3)] in the world frame."""
         return self.fk_jacobian(q)[1]
 
     def fk_jacobian(self, q: ArrayLike) -> tuple[Pose, FloatArray]:
-        origins, axes, cols, p_flange = self._frames_floats(q)
-        T = self._tool_pose(cols, p_flange)
+        origins, axes, R, p_flange = self._frames_floats(q)
+        T = self._tool_pose(R, p_flange)
         t0, t1, t2 = T.position_m.tolist()
         rows: list[list[float]] = [[], [], [], [], [], []]
         for o, a in zip(origins, axes, strict=True):
