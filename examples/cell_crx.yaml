@@ -75,3 +75,7 @@ runtime:
   fifo_priority: 50              # SCHED_FIFO priority [1, 99]
   nice: -10                      # nice value [-20, 19] (priority nice, or fifo refused)
   streaming: thread              # Stream Motion client in this process (process: a child, shared memory)
+
+task:
+  insert_timeout_s: 15.0         # an attempt in contact this long without completing: lift, retry [s] (null: none)
+  max_retries: 3                 # failed attempts (jam, time-out, no contact) before the task fails

@@ -4,6 +4,7 @@ hole with latency, both recoveries, bad input and determinism."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -135,6 +136,31 @@ def test_persistent_jam_exhausts_bounded_retries() -> None:
     assert events.count(Event.JAM) == 3 and events.count(Event.RETRY) == 2
     assert events.count(Event.RETRIES_EXHAUSTED) == 1 and ctl.stages.retries == 2
     assert Stage.COMPLETE not in stage_sequence(records)
+
+
+def test_a_stalled_insertion_ends_at_the_insert_time_out_and_retries() -> None:
+    # A contact that neither completes nor jams: the sensor reads a steady 5 N push (below
+    # |F_hat_max| = 25 N, no fin peak) whenever the controller is in contact. With the paper's
+    # machine the task would stay in INSERT; with a 0.4 s time-out each attempt lifts after
+    # exactly 50 cycles in contact, and the retries are bounded as for a jam.
+    base = method_config("vfal")
+    rec = base.recovery.model_copy(update={"max_retries": 1, "insert_timeout_s": 0.4})
+    ctl = VFALController(base.model_copy(update={"recovery": rec}))
+    push = np.array([0.0, 0.0, -5.0, 0.0, 0.0, 0.0])
+
+    def steady_push(k: int, c: SyntheticCell, s: ToolState, w: Wrench | None):  # type: ignore[no-untyped-def]
+        if ctl.stages.stage in (Stage.CONTACT, Stage.INSERT):
+            return s, Wrench(c.t_s, push)
+        return s, w
+
+    records = run_closed_loop(ctl, SyntheticCell(), hook=steady_push)
+    assert records[-1].cmd.stage is Stage.FAILED
+    events = _events(records)
+    assert events.count(Event.INSERT_TIMEOUT) == 2 and events.count(Event.RETRY) == 1
+    assert events.count(Event.JAM) == 0 and Stage.COMPLETE not in stage_sequence(records)
+    in_contact = [r.cmd.stage in (Stage.CONTACT, Stage.INSERT) for r in records]
+    runs = [len(list(g)) for key, g in itertools.groupby(in_contact) if key]
+    assert runs == [50, 50]  # 0.4 s / 8 ms per attempt
 
 
 def test_bad_input_never_becomes_motion_and_recovers() -> None:

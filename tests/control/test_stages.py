@@ -85,3 +85,37 @@ def test_descent_without_contact_is_a_failed_attempt() -> None:
     _run_to(m, OK._replace(aligned=True), 3)
     stage, events = m.step(OK._replace(motion_done=True))
     assert stage is Stage.RECOVERY_LIFT and events == [Event.NO_CONTACT]
+
+
+def test_an_insert_time_out_ends_the_attempt_as_a_jam_after_exactly_its_cycles() -> None:
+    # 0.04 s at 8 ms: 5 cycles in contact (CONTACT and four INSERTs), the sixth lifts.
+    m = StageMachine(0.008, 0.016, 0.024, 1, insert_timeout_s=0.04)
+    m.step(OK)
+    for attempt in range(2):
+        seq = [m.step(OK._replace(contact=True))[0], *_run_to(m, OK, 4)]
+        assert seq == [Stage.CONTACT] + [Stage.INSERT] * 4
+        stage, events = m.step(OK)
+        assert stage is Stage.RECOVERY_LIFT and events == [Event.INSERT_TIMEOUT]
+        stage, _ = m.step(OK._replace(motion_done=True))
+        # A retry starts its own count: the second attempt gets the full 5 cycles again.
+        assert stage is (Stage.APPROACH if attempt == 0 else Stage.FAILED)
+    assert m.retries == 1
+
+
+def test_the_insert_time_out_counts_contact_time_only_and_is_off_by_default() -> None:
+    m = StageMachine(0.008, 0.016, 0.024, 1, insert_timeout_s=0.04)
+    m.step(OK)
+    m.step(OK._replace(contact=True))
+    _run_to(m, OK, 2)  # 3 cycles in contact
+    assert m.step(StageInputs())[0] is Stage.RETREAT  # tracking lost: the count ends here
+    _run_to(m, OK, 4)  # reacquired: back to APPROACH
+    assert m.stage is Stage.APPROACH
+    # A new contact counts from zero: 4 more cycles in it would have passed 0.04 s in all.
+    seq = [m.step(OK._replace(contact=True))[0], *_run_to(m, OK, 4)]
+    assert seq == [Stage.CONTACT] + [Stage.INSERT] * 4
+    assert m.step(OK)[0] is Stage.RECOVERY_LIFT
+    # The paper's machine (no time-out) stays in INSERT however long it takes.
+    m = _machine()
+    m.step(OK)
+    m.step(OK._replace(contact=True))
+    assert set(_run_to(m, OK, 5000)) == {Stage.INSERT}

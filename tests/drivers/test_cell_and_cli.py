@@ -48,6 +48,7 @@ def test_example_cell_loads_and_names_only_loopback() -> None:
         (lambda d: d["safety"].update(tcp_speed_m_s=3.0), "allowed range (0.0, 0.75]"),
         (lambda d: d["ft"].update(source="netft"), "needs ft.host"),
         (lambda d: d.pop("controller"), "controller"),
+        (lambda d: d.update(task={"insert_timeout_s": -1.0}), "task.insert_timeout_s = -1.0"),
     ],
 )
 def test_malformed_cell_names_the_field(edit, expected: str) -> None:  # type: ignore[no-untyped-def]
@@ -117,3 +118,19 @@ def test_the_real_crx_example_loads_with_every_address() -> None:
         ("192.168.1.20", 49152, "udp"),
         ("192.168.1.20", 80, "tcp"),
     ]
+
+
+def test_the_cell_task_section_reaches_the_session_controller() -> None:
+    from vfal.control import method_config
+    from vfal.runtime.robot_session import task_config
+
+    # Default: a 15 s insert time-out and 3 retries, everything else the paper's VFAL.
+    cfg = task_config(load_cell(EXAMPLE))
+    assert cfg.recovery.insert_timeout_s == 15.0 and cfg.recovery.max_retries == 3
+    paper = method_config("vfal")
+    assert paper.recovery.insert_timeout_s is None  # the paper's machine has none
+    assert cfg.model_copy(update={"recovery": paper.recovery}) == paper
+    data = example()
+    data["task"] = {"insert_timeout_s": None, "max_retries": 0}
+    cfg = task_config(cell_from_dict(data, "cell.yaml"))
+    assert cfg.recovery.insert_timeout_s is None and cfg.recovery.max_retries == 0

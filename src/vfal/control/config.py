@@ -185,6 +185,10 @@ class RecoveryConfig(StrictModel):
     """Lost tracking: rise this far along -z of the tool to the safe pose [m] (chosen)."""
     reacquire_dwell_s: float = Field(0.1, ge=0.0, le=10.0)
     """Tracking must be healthy this long before leaving the retreat [s] (chosen: 2 frames)."""
+    insert_timeout_s: float | None = Field(None, gt=0.0, le=600.0)
+    """Longest time one attempt may stay in contact (CONTACT/INSERT) without completing or
+    jamming before it ends as a jam does, lift and retry [s] (beyond the paper, which has no
+    such limit: None, no limit; the cells of ``vfal robot`` set one, ``task.insert_timeout_s``)."""
 
 
 class AdaptiveLambdaConfig(StrictModel):

@@ -222,6 +222,7 @@ class VFALController:
             c.tracker.align_dwell_s,
             c.recovery.reacquire_dwell_s,
             c.recovery.max_retries,
+            c.recovery.insert_timeout_s,
         )
         m = c.method
         self._uses_vision_in_contact = m.contact_policy is ContactPolicy.VISION or (

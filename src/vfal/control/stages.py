@@ -5,7 +5,8 @@
     WAIT_TARGET -> APPROACH -> DESCEND -> CONTACT -> INSERT -> COMPLETE -> LIFT -> DONE
                       |  ^        |                    |  |
         lost tracking v  |        v                    |  v jam (|Fz| > |F_hat_max| without
-                   RETREAT  RECOVERY_LIFT <------------+    the expected fin peaks)
+                   RETREAT  RECOVERY_LIFT <------------+    the expected fin peaks), or the
+                                                            insert time-out if configured
                 (until re-     |  (no contact found
                  acquired)     |   while descending)
                                v
@@ -15,6 +16,11 @@ Contact may also be declared during APPROACH (the paper: contact "during the app
 stage"). Lost tracking during CONTACT/INSERT retreats only for methods that use vision in
 contact. The machine is pure logic: the controller computes the boolean inputs and moves the
 robot; dwell times are counted here in cycles.
+
+The insert time-out (``insert_timeout_s``, beyond the paper; None by default, as the paper has
+none) ends an attempt that has stayed in CONTACT/INSERT that long without completing or
+jamming (a stalled insertion: the solve holding the depth, a nut caught on the chamfer) as a
+jam ends it: lift, then a retry counted against ``max_retries``.
 """
 
 from __future__ import annotations
@@ -53,6 +59,8 @@ class Event(StrEnum):
     COMPLETE = "complete"
     FIN_PEAK = "fin_peak"
     JAM = "jam"
+    INSERT_TIMEOUT = "insert_timeout"
+    """CONTACT/INSERT lasted ``insert_timeout_s`` without completion: lift and retry."""
     NO_CONTACT = "no_contact"
     TRACKING_LOST = "tracking_lost"
     TRACKING_REACQUIRED = "tracking_reacquired"
@@ -97,6 +105,7 @@ class StageMachine:
         align_dwell_s: Time the tool must stay aligned before descending [s].
         reacquire_dwell_s: Time tracking must stay healthy before leaving RETREAT [s].
         max_retries: Failed attempts allowed before FAILED.
+        insert_timeout_s: Longest time in CONTACT/INSERT of one attempt [s] (None: no limit).
 
     Attributes:
         stage: Current stage.
@@ -110,8 +119,15 @@ class StageMachine:
         align_dwell_s: float,
         reacquire_dwell_s: float,
         max_retries: int,
+        insert_timeout_s: float | None = None,
     ) -> None:
         self._align_cycles = math.ceil(align_dwell_s / control_period_s - 1e-9)
+        # Cycles in CONTACT/INSERT after which the attempt ends (the same rounding as the dwells).
+        self._insert_cycles = (
+            None
+            if insert_timeout_s is None
+            else math.ceil(insert_timeout_s / control_period_s - 1e-9)
+        )
         self._reacquire_cycles = math.ceil(reacquire_dwell_s / control_period_s - 1e-9)
         self.max_retries = max_retries
         self.reset()
@@ -121,6 +137,7 @@ class StageMachine:
         self.retries = 0
         self.retreats = 0
         self._dwell = 0
+        self._in_contact = 0
 
     def step(self, x: StageInputs) -> tuple[Stage, list[Event]]:
         """Advances one cycle; returns the stage for this cycle and the events of the step."""
@@ -145,6 +162,7 @@ class StageMachine:
                 events.append(Event.NO_CONTACT)
         elif s in (Stage.CONTACT, Stage.INSERT):
             new = Stage.INSERT
+            self._in_contact += 1
             if x.jam:
                 new = Stage.RECOVERY_LIFT
                 events.append(Event.JAM)
@@ -154,6 +172,9 @@ class StageMachine:
             elif x.vision_in_contact and not x.tracking_ok:
                 new = Stage.RETREAT
                 events.append(Event.TRACKING_LOST)
+            elif self._insert_cycles is not None and self._in_contact >= self._insert_cycles:
+                new = Stage.RECOVERY_LIFT
+                events.append(Event.INSERT_TIMEOUT)
         elif s is Stage.COMPLETE:
             new = Stage.LIFT
         elif s is Stage.LIFT:
@@ -174,6 +195,8 @@ class StageMachine:
                 events.append(Event.RETRIES_EXHAUSTED)
         if new is not s:
             self._dwell = 0
+            if new not in (Stage.CONTACT, Stage.INSERT):
+                self._in_contact = 0
             if new is Stage.RETREAT:
                 self.retreats += 1
         self.stage = new

@@ -408,6 +408,25 @@ class RuntimeSection(StrictModel):
         return v
 
 
+class TaskSection(StrictModel):
+    """The insertion task's settings that belong to the cell rather than to the method.
+
+    Attributes:
+        insert_timeout_s: Longest time one attempt may stay in contact without completing or
+            jamming; then it ends as a jam does (lift, re-approach, a retry counted against
+            ``max_retries``) [s]; null: no limit (the paper's VFAL has none, and a stalled
+            insertion then holds the arm against the part until the session's time is up).
+            Default 15 s: a cylinder nut's insertion takes 4-6 s at the controller's 5 mm/s
+            (its 20 mm at 5 mm/s, and the fins' holds) on the fakes' plant and in the
+            simulated cell, so 15 s is about three of them.
+        max_retries: Failed attempts (jams, time-outs, no contact found) before the task
+            fails (the controller's ``recovery.max_retries``).
+    """
+
+    insert_timeout_s: float | None = Field(default=15.0, gt=0.0, le=600.0)
+    max_retries: int = Field(default=3, ge=0, le=100)
+
+
 class CellConfig(StrictModel):
     """A whole cell. See the module docstring and docs/hardware.md."""
 
@@ -418,6 +437,7 @@ class CellConfig(StrictModel):
     safety: SafetyConfig = SafetyConfig()
     vision: VisionSection | None = None
     runtime: RuntimeSection = RuntimeSection()
+    task: TaskSection = TaskSection()
 
     @model_validator(mode="after")
     def _target_in_workspace(self) -> CellConfig:

@@ -12,7 +12,7 @@ Steps; every refusal raises :class:`SessionRefused` naming the problem, before a
                        (the limits), force-sensor config; start packet, first status checked
     4. settle, zero    hold the start pose for zero_window + 5 cycles, zero the F/T sensor
     5. task            RealtimeLoop(ControlLoop(SafetyLayer, its wrench view, VisionWorker,
-                       MonotonicClock, VFALController(method_config("vfal")))) until the task
+                       MonotonicClock, VFALController(task_config(cell)))) until the task
                        ends (DONE / FAILED; with ``repeat`` the controller is reset and the
                        task starts again), the time limit, a replay's last frame, or the
                        watchdog; then brake to rest; the safety layer's corridor is checked
@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from vfal.control import VFALController, method_config
+from vfal.control import ControllerConfig, VFALController, method_config
 from vfal.control.stages import Stage
 from vfal.drivers.cell import CellConfig, ExternalVisionSection, SyntheticTargetSection
 from vfal.drivers.estimator import EstimatorLink
@@ -181,12 +181,26 @@ def _check_cell(cell: CellConfig, dry_run: bool) -> None:
         )
 
 
+def task_config(cell: CellConfig, method: str = "vfal") -> ControllerConfig:
+    """The method's configuration with the cell's ``task`` settings (the insert time-out and
+    the retries) in its recovery section."""
+    cfg = method_config(method)
+    recovery = cfg.recovery.model_copy(
+        update={
+            "insert_timeout_s": cell.task.insert_timeout_s,
+            "max_retries": cell.task.max_retries,
+        }
+    )
+    return cfg.model_copy(update={"recovery": recovery})
+
+
 class RobotSession:
     """One session on ``cell`` (see the module docstring).
 
     Args:
         cell: The validated cell file.
-        controller: The task's controller (default: ``VFALController(method_config("vfal"))``).
+        controller: The task's controller (default: ``VFALController(task_config(cell))``:
+            ``method_config("vfal")`` with the cell's insert time-out and retries).
         watchdog: Watchdog thresholds (default: the cell file's ``runtime`` section).
         stop_at_task_end: End when the controller reaches DONE or FAILED (benchmarks that
             keep a controller busy pass False and rely on ``seconds``).
@@ -208,7 +222,7 @@ class RobotSession:
     ) -> None:
         self.cell = cell
         self.controller = TimedController(
-            controller if controller is not None else VFALController(method_config("vfal"))
+            controller if controller is not None else VFALController(task_config(cell))
         )
         rt = cell.runtime
         self.watchdog = (
