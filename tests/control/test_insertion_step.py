@@ -15,6 +15,7 @@ from vfal.control.insertion_step import (
     HoleEstimate,
     blend_contact_command,
     executed_offset,
+    hole_in_task_frame,
     insertion_decision,
     insertion_params,
     learning_state,
@@ -53,6 +54,7 @@ def _record_decisions(ctl: VFALController) -> list[dict[str, Any]]:
             "anchor": ctl._anchor,
             "last": ctl._last,
             "v_pre": np.array(ctl._v_pre),
+            "search_left": ctl._search is None or ctl._search_cycles < ctl._search[2],
         }
         pairs.clear()
         held, lam, u = fast(now_s, tool_p, tool_R, F_tool, fresh_force, lost)
@@ -97,6 +99,8 @@ _METHODS = [
 
 
 def _config(case: str) -> ControllerConfig:
+    if case == "vfal_plus_searching":
+        return method_config("vfal_plus")
     if case != "vfal_plus_relieving":
         return method_config(case)
     # The synthetic cell's lateral forces stay below the shipped 2 N deadband; 0.1 N lets the
@@ -106,21 +110,26 @@ def _config(case: str) -> ControllerConfig:
     return cfg.model_copy(update={"lateral_relief": relief})
 
 
-@pytest.mark.parametrize("case", [*_METHODS, "vfal_plus_relieving"])
+@pytest.mark.parametrize("case", [*_METHODS, "vfal_plus_relieving", "vfal_plus_searching"])
 def test_readable_decision_equals_the_fast_path(case: str) -> None:
     cfg = _config(case)
     ctl = VFALController(cfg)
     calls = _record_decisions(ctl)
     # A moving hole seen with noise and latency and the tool offset laterally: the decisions
-    # see lateral forces and a moving target.
+    # see lateral forces and a moving target. "searching": vision 4 mm off, beyond the
+    # synthetic hole's 2.5 mm capture, so that the nut lands on the surface beside it.
+    bias = np.array([4e-3, 0.0, 0.0]) if case == "vfal_plus_searching" else np.zeros(3)
     cell = SyntheticCell(
-        hole_velocity_m_s=np.array([0.01, -0.006, 0.0]), vision_noise_m=0.3e-3, seed=5
+        hole_velocity_m_s=np.array([0.01, -0.006, 0.0]),
+        vision_noise_m=0.3e-3,
+        seed=5,
+        vision_bias_m=bias,
     )
     run_closed_loop(ctl, cell)
     assert len(calls) > 20  # the run went through the contact stage (sync_vfal: 20 Hz)
     params = insertion_params(cfg)
     filter_velocity = cfg.method.terminal_velocity is TerminalVelocity.FILTER
-    n_learned = n_relieved = 0
+    n_learned = n_relieved = n_searched = 0
     for c in calls:
         T_N, pred = c["T_base_N"], c["pred"]
         hole = (
@@ -136,7 +145,12 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
             v_ref,
             c["lambda_reg"],
             params,
+            c["search_left"],
         )
+        if params.surface_search is not None and hole is not None:
+            n_searched += d.p[2] - hole_in_task_frame(T_N, hole)[2] < params.surface_search[1] and (
+                -d.F[2] > params.surface_search[0]
+            )
         position, quat = d.position_m, d.quat_base_tool
         last = c["last"]
         if params.command_blend > 0.0 and last is not None:
@@ -190,6 +204,10 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
             np.testing.assert_array_equal(v_n, v_N)
     assert (n_learned > 0) == cfg.method.learn_online
     assert (n_relieved > 0) == (case == "vfal_plus_relieving")
+    # The case meant to exercise the search did (the nut that lands beside the hole; the
+    # synthetic cell's fins also push above the entry plane, so plain vfal_plus backs off too).
+    assert n_searched > 0 if case == "vfal_plus_searching" else True
+    assert n_searched == 0 or cfg.method.surface_search
 
 
 def _solve_tolerance(G: np.ndarray, d: Any, lambda_reg: float, params: Any) -> float:

@@ -38,6 +38,7 @@ PLUS_METHODS = {
     "vfal_plus_slow_twist",
     "vfal_plus_steady_filter",
     "vfal_plus_slow_insert",
+    "vfal_plus_no_search",
 }
 
 

@@ -262,6 +262,10 @@ class MethodConfig(StrictModel):
     lateral_relief: bool = False
     """In contact, move with the lateral contact force beyond a deadband
     (:class:`LateralReliefConfig`; beyond the paper)."""
+    surface_search: bool = False
+    """In contact, while the tip presses on the panel beside the bore (the tool not below the
+    estimated entry plane), back off to a light touch and let the vision term slide it to the
+    hole instead of pushing on to a jam (:class:`SurfaceSearchConfig`; beyond the paper)."""
 
 
 class LateralReliefConfig(StrictModel):
@@ -275,6 +279,24 @@ class LateralReliefConfig(StrictModel):
     """Relief velocity per newton beyond the deadband [m/s/N] (chosen on seeds 1000-1019 of
     3d_agile: 0.005, 0.01 and 0.02 gave 3, 12 and 12 successes of 20; 0.02 cost 2d_human two;
     docs/control.md, "VFAL+")."""
+
+
+class SurfaceSearchConfig(StrictModel):
+    """The surface search in contact (beyond the paper; docs/control.md, "VFAL+")."""
+
+    push_n: float = Field(4.0, gt=0.0, le=100.0)
+    """Push (-Fz) above which a tool that is not below the entry plane backs off [N] (chosen on
+    seeds 1000-1099 of 2d_human_agile: 3, 4 and 6 N gave 48, 56 and 54 of 100; above the 2.5 N
+    contact threshold, below the smallest fin peak)."""
+    depth_m: float = Field(1.5e-3, ge=0.0, le=0.02)
+    """The tool counts as on the surface while its depth below the estimated entry plane is
+    under this [m] (chosen: half the nut's 3 mm finless lead-in, which is in the bore before
+    the first fin bears, so no fin acts above it; the estimate's depth noise is ~0.2 mm; 2.5 mm
+    gave 50 of 100 against 56 on the seeds above)."""
+    max_s: float = Field(3.0, gt=0.0, le=60.0)
+    """Longest the search may back off per attempt (cycles pressing above ``push_n``); after
+    it the insertion pushes on as VFAL's does, to a jam and a lift [s] (chosen on seeds
+    1000-1099 of 2d_human_agile: 1 s and 3 s gave 56 and 61 of 100; docs/control.md, VFAL+)."""
 
 
 class ControllerConfig(StrictModel):
@@ -314,6 +336,7 @@ class ControllerConfig(StrictModel):
     fin_peaks: FinPeakConfig = FinPeakConfig()
     recovery: RecoveryConfig = RecoveryConfig()
     lateral_relief: LateralReliefConfig = LateralReliefConfig()
+    surface_search: SurfaceSearchConfig = SurfaceSearchConfig()
     adaptive_lambda: AdaptiveLambdaConfig = AdaptiveLambdaConfig()
 
     @model_validator(mode="after")

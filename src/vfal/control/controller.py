@@ -55,6 +55,7 @@ from vfal.control.insertion_step import (
     MM_TO_M,
     RAD_TO_DEG,
     insertion_params,
+    surface_search_step,
 )
 from vfal.control.lateral_relief import lateral_relief_velocity
 from vfal.control.lml import LinearForceModel
@@ -251,6 +252,12 @@ class VFALController:
         self._learn_online = m.learn_online
         self._adaptive_lambda = m.adaptive_lambda
         self._lateral_relief = dp.lateral_relief
+        self._search = (
+            (*dp.surface_search, math.ceil(c.surface_search.max_s / dt - 1e-9))
+            if dp.surface_search is not None
+            else None
+        )
+        self._search_cycles = 0
         self._contact_threshold_n = ins.contact_threshold_n
         self._f_max_n = dp.f_max_n
         self._delta_n = dp.delta_n
@@ -541,6 +548,7 @@ class VFALController:
         elif stage is Stage.DESCEND:
             self._h_m = c.tracker.standoff_m
         elif stage is Stage.CONTACT:
+            self._search_cycles = 0
             self._N_R = T_tool.rotation.copy()
             self._N_t = T_tool.position_m.copy()
             self._N_Rf = tuple(self._N_R.ravel().tolist())
@@ -708,9 +716,26 @@ class VFALController:
             )
         else:
             p_t = p.copy()
+        insert_step_mm = self._insert_step_mm
+        if self._search is not None and pred is not None:
+            # Beyond the paper: the tip pressing on the panel beside the bore backs off to a
+            # light touch, and the vision term slides it over (insertion_step's
+            # surface_search_step). Force peaks while the tool is above the bore are its
+            # touches, not fins: the detector starts again.
+            insert_step_mm, on_surface = surface_search_step(
+                p[2] - p_t[2],
+                -F[2],
+                insert_step_mm,
+                self._search[:2],
+                self._search_cycles < self._search[2],
+            )
+            if on_surface:
+                self.fins.reset()
+                if insert_step_mm < 0.0:
+                    self._search_cycles += 1
         # Along z the regulariser's target is the insertion progress itself, not the entry
         # (the tool is meant to go past it); z is normalised after the solve anyway.
-        p_t[2] = p[2] + target_dz_mm + self._insert_step_mm
+        p_t[2] = p[2] + target_dz_mm + insert_step_mm
 
         lambda_reg = self._lambda_reg
         if self._adaptive_lambda and pred is not None:
@@ -724,9 +749,7 @@ class VFALController:
             )
         F_exp_z = expected_force_z(F[2], self._delta_n, self._f_max_n)
         u = self.solver.solve(p, F, F_exp_z, p_t, lambda_reg, self._solve_ridge)
-        u = shape_step_floats(
-            u, target_dz_mm, self._insert_step_mm, self._max_lat_mm, self._max_rot_deg
-        )
+        u = shape_step_floats(u, target_dz_mm, insert_step_mm, self._max_lat_mm, self._max_rot_deg)
         u0, u1, u2, u3, u4, u5 = u
         if self._learn_u_accum:
             a0, a1, a2, a3, a4, a5 = self._u_accum

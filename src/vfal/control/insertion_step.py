@@ -82,6 +82,8 @@ class InsertionParams(NamedTuple):
     """Gain of the control's velocity term [1/s], scaled by dt / T."""
     lateral_relief: tuple[float, float] | None
     """(deadband [N], gain [m/s/N]) of the lateral relief, None: off."""
+    surface_search: tuple[float, float] | None
+    """(push [N], depth [mm]) of the surface search (:func:`surface_search_step`), None: off."""
     command_blend: float
     """b = min(1, T / contact_command_smoothing_s), the fraction of the way the command moves
     toward the decision per decision (:func:`blend_contact_command`); 0: no blending."""
@@ -112,6 +114,11 @@ def insertion_params(config: ControllerConfig) -> InsertionParams:
         # "Command shaping"; 12 /s held for 50 ms oscillated).
         velocity_gain_per_s=config.contact_velocity_gain_per_s * (dt / T),
         lateral_relief=(relief.deadband_n, relief.gain_m_s_per_n) if m.lateral_relief else None,
+        surface_search=(
+            (config.surface_search.push_n, config.surface_search.depth_m * M_TO_MM)
+            if m.surface_search
+            else None
+        ),
         command_blend=(
             min(1.0, T / config.contact_command_smoothing_s)
             if config.contact_command_smoothing_s > 0.0
@@ -204,6 +211,27 @@ def hole_in_task_frame(T_base_N: Pose, hole: HoleEstimate) -> FloatArray:
     return p_hole
 
 
+def surface_search_step(
+    tool_depth_mm: float,
+    push_n: float,
+    insert_step_mm: float,
+    search: tuple[float, float] | None,
+    budget_left: bool,
+) -> tuple[float, bool]:
+    """The surface search (beyond the paper; docs/control.md, VFAL+): ``(z step [mm], on the
+    surface)``.
+
+    While the tool is less than ``search[1]`` mm below the estimated entry plane
+    (``tool_depth_mm``, along N's z) the tip cannot be in the bore with a fin bearing, so a push
+    (-Fz) beyond ``search[0]`` N is the tip pressing on the panel beside the bore: the z step
+    is reversed (back off at the insertion speed) and the regulariser's lateral pull toward the
+    vision target slides it over. Elsewhere, with the search off (None) or its time spent
+    (``budget_left`` False), the step is ``insert_step_mm``."""
+    if search is None or not budget_left or tool_depth_mm >= search[1]:
+        return insert_step_mm, False
+    return (-insert_step_mm if push_n > search[0] else insert_step_mm), True
+
+
 def insertion_target(
     p: FloatArray, p_hole: FloatArray | None, target_dz_mm: float, insert_step_mm: float
 ) -> FloatArray:
@@ -276,6 +304,7 @@ def insertion_decision(
     twist_base_ref: FloatArray,
     lambda_reg: float,
     params: InsertionParams,
+    search_budget_left: bool = True,
 ) -> InsertionDecision:
     """One force-insert decision (module docstring), pure.
 
@@ -290,13 +319,23 @@ def insertion_decision(
             predicted hole twist, or the one predicted before contact.
         lambda_reg: lambda of eq. 2 [N^2/mm^2].
         params: :func:`insertion_params`.
+        search_budget_left: The surface search may still back off in this attempt.
     """
     p, F = tool_in_task_frame(T_base_N, T_base_tool, wrench_tool)
     _, target_dz_mm = reference_in_task_frame(
         T_base_N.rotation, twist_base_ref, params.decision_period_s
     )
     p_hole = None if hole is None else hole_in_task_frame(T_base_N, hole)
-    p_target = insertion_target(p, p_hole, target_dz_mm, params.insert_step_mm)
+    insert_step_mm = params.insert_step_mm
+    if p_hole is not None:
+        insert_step_mm, _ = surface_search_step(
+            float(p[2] - p_hole[2]),
+            float(-F[2]),
+            insert_step_mm,
+            params.surface_search,
+            search_budget_left,
+        )
+    p_target = insertion_target(p, p_hole, target_dz_mm, insert_step_mm)
     F_expected = expected_force(F, params.delta_n, params.f_max_n)
     u_star = solve_control(
         G, p, F, F_expected, p_target, lambda_reg, params.solve_ridge, params.axial_floor_n_per_mm
@@ -304,7 +343,7 @@ def insertion_decision(
     u = shape_step(
         u_star,
         target_dz_mm,
-        params.insert_step_mm,
+        insert_step_mm,
         params.max_lateral_mm,
         params.max_rotation_deg,
     )

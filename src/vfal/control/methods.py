@@ -44,14 +44,17 @@ name                             what it is
                                  loss in contact, relieves lateral contact force beyond a
                                  deadband (:mod:`.lateral_relief`), smooths its terminal
                                  velocity over 0.05 s instead of 0.1 s, lets its target
-                                 filter follow manoeuvres (acceleration PSD 3e-2 m^2/s^3) and
-                                 inserts at 7.5 mm/s instead of 5.
+                                 filter follow manoeuvres (acceleration PSD 3e-2 m^2/s^3),
+                                 inserts at 7.5 mm/s instead of 5, and backs off to a light
+                                 touch when the tip presses on the panel beside the bore
+                                 (the surface search).
 ``vfal_plus_retreat``            Ablation of vfal_plus: retreats on a vision loss in contact.
 ``vfal_plus_no_relief``          Ablation of vfal_plus: without the lateral relief.
 ``vfal_plus_slow_twist``         Ablation of vfal_plus: VFAL's 0.1 s terminal-velocity
                                  smoothing.
 ``vfal_plus_steady_filter``      Ablation of vfal_plus: VFAL's target filter (PSD 6e-3).
 ``vfal_plus_slow_insert``        Ablation of vfal_plus: VFAL's 5 mm/s insertion speed.
+``vfal_plus_no_search``          Ablation of vfal_plus: without the surface search.
 ===============================  =============================================================
 
 The lambda ablation (1, 0.1, 0.01) is ``method_config("vfal", lambda_reg=...)``; lambda is a
@@ -112,7 +115,11 @@ _FORCE_ONLY_RECOVERING = {**_FORCE_ONLY, "jam_recovery": True}
 _NO_FLOOR: dict[str, Any] = {"insertion": {"axial_stiffness_floor_n_per_mm": None}}
 
 # vfal_plus (docs/control.md, "VFAL+"): each ingredient, and the ablation that removes it.
-_PLUS_KNOBS: dict[str, Any] = {"retreat_on_lost_in_contact": False, "lateral_relief": True}
+_PLUS_KNOBS: dict[str, Any] = {
+    "retreat_on_lost_in_contact": False,
+    "lateral_relief": True,
+    "surface_search": True,
+}
 _PLUS_UPDATES: dict[str, Any] = {
     "terminal_velocity_smoothing_s": 0.05,
     "target_filter": {"accel_psd_m2_s3": 3e-2},
@@ -160,6 +167,7 @@ METHODS: dict[str, MethodSpec] = {
     "vfal_plus_slow_twist": _plus("vfal_plus_slow_twist", drop=("terminal_velocity_smoothing_s",)),
     "vfal_plus_steady_filter": _plus("vfal_plus_steady_filter", drop=("target_filter",)),
     "vfal_plus_slow_insert": _plus("vfal_plus_slow_insert", drop=("insertion",)),
+    "vfal_plus_no_search": _plus("vfal_plus_no_search", {"surface_search": False}),
 }
 
 
