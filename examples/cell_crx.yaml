@@ -77,5 +77,6 @@ runtime:
   streaming: thread              # Stream Motion client in this process (process: a child, shared memory)
 
 task:
+  method: vfal                   # the controller's method (vfal_plus: this project's; docs/control.md)
   insert_timeout_s: 15.0         # an attempt in contact this long without completing: lift, retry [s] (null: none)
   max_retries: 3                 # failed attempts (jam, time-out, no contact) before the task fails

@@ -49,6 +49,7 @@ def test_example_cell_loads_and_names_only_loopback() -> None:
         (lambda d: d["ft"].update(source="netft"), "needs ft.host"),
         (lambda d: d.pop("controller"), "controller"),
         (lambda d: d.update(task={"insert_timeout_s": -1.0}), "task.insert_timeout_s = -1.0"),
+        (lambda d: d.update(task={"method": "vfal_pls"}), "task.method = 'vfal_pls': unknown"),
     ],
 )
 def test_malformed_cell_names_the_field(edit, expected: str) -> None:  # type: ignore[no-untyped-def]
@@ -134,3 +135,9 @@ def test_the_cell_task_section_reaches_the_session_controller() -> None:
     data["task"] = {"insert_timeout_s": None, "max_retries": 0}
     cfg = task_config(cell_from_dict(data, "cell.yaml"))
     assert cfg.recovery.insert_timeout_s is None and cfg.recovery.max_retries == 0
+    # The method is the cell's to choose; its own configuration, the cell's recovery settings.
+    data["task"] = {"method": "vfal_plus"}
+    cfg = task_config(cell_from_dict(data, "cell.yaml"))
+    plus = method_config("vfal_plus")
+    assert cfg.method == plus.method and cfg.recovery.insert_timeout_s == 15.0
+    assert cfg.model_copy(update={"recovery": plus.recovery}) == plus

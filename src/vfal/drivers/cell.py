@@ -39,6 +39,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from vfal.config import ConfigError, StrictModel, load_yaml_model, validate_model
+from vfal.control.methods import method_names
 from vfal.drivers.addresses import ip_literal
 from vfal.drivers.camera.realsense import RealSenseConfig
 from vfal.drivers.estimator.link import EstimatorLinkConfig
@@ -412,6 +413,8 @@ class TaskSection(StrictModel):
     """The insertion task's settings that belong to the cell rather than to the method.
 
     Attributes:
+        method: The controller's method (a name of ``vfal.control.method_names()``: ``vfal``,
+            the paper's, or ``vfal_plus``, this project's, for instance).
         insert_timeout_s: Longest time one attempt may stay in contact without completing or
             jamming; then it ends as a jam does (lift, re-approach, a retry counted against
             ``max_retries``) [s]; null: no limit (the paper's VFAL has none, and a stalled
@@ -423,8 +426,16 @@ class TaskSection(StrictModel):
             fails (the controller's ``recovery.max_retries``).
     """
 
+    method: str = "vfal"
     insert_timeout_s: float | None = Field(default=15.0, gt=0.0, le=600.0)
     max_retries: int = Field(default=3, ge=0, le=100)
+
+    @field_validator("method")
+    @classmethod
+    def _known_method(cls, v: str) -> str:
+        if v not in method_names():
+            raise ValueError(f"unknown method; allowed values {method_names()}")
+        return v
 
 
 class CellConfig(StrictModel):

@@ -181,10 +181,10 @@ def _check_cell(cell: CellConfig, dry_run: bool) -> None:
         )
 
 
-def task_config(cell: CellConfig, method: str = "vfal") -> ControllerConfig:
-    """The method's configuration with the cell's ``task`` settings (the insert time-out and
-    the retries) in its recovery section."""
-    cfg = method_config(method)
+def task_config(cell: CellConfig) -> ControllerConfig:
+    """The configuration of the cell's ``task.method`` with its ``task`` settings (the insert
+    time-out and the retries) in its recovery section."""
+    cfg = method_config(cell.task.method)
     recovery = cfg.recovery.model_copy(
         update={
             "insert_timeout_s": cell.task.insert_timeout_s,
@@ -200,7 +200,8 @@ class RobotSession:
     Args:
         cell: The validated cell file.
         controller: The task's controller (default: ``VFALController(task_config(cell))``:
-            ``method_config("vfal")`` with the cell's insert time-out and retries).
+            the cell's ``task.method``, ``vfal`` unless set, with its insert time-out and
+            retries).
         watchdog: Watchdog thresholds (default: the cell file's ``runtime`` section).
         stop_at_task_end: End when the controller reaches DONE or FAILED (benchmarks that
             keep a controller busy pass False and rely on ``seconds``).
