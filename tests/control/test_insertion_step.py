@@ -54,7 +54,7 @@ def _record_decisions(ctl: VFALController) -> list[dict[str, Any]]:
             "anchor": ctl._anchor,
             "last": ctl._last,
             "v_pre": np.array(ctl._v_pre),
-            "search_left": ctl._search is None or ctl._search_cycles < ctl._search[2],
+            "search_left": ctl._search_cycles < ctl._search_max_cycles,
         }
         pairs.clear()
         held, lam, u = fast(now_s, tool_p, tool_R, F_tool, fresh_force, lost)
@@ -206,7 +206,8 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
     assert (n_relieved > 0) == (case == "vfal_plus_relieving")
     # The case meant to exercise the search did (the nut that lands beside the hole; the
     # synthetic cell's fins also push above the entry plane, so plain vfal_plus backs off too).
-    assert n_searched > 0 if case == "vfal_plus_searching" else True
+    if case == "vfal_plus_searching":
+        assert n_searched > 0
     assert n_searched == 0 or cfg.method.surface_search
 
 

@@ -59,7 +59,7 @@ from vfal.control.insertion_step import (
 )
 from vfal.control.lateral_relief import lateral_relief_velocity
 from vfal.control.lml import LinearForceModel
-from vfal.control.stages import Event, Stage, StageInputs, StageMachine
+from vfal.control.stages import Event, Stage, StageInputs, StageMachine, cycles_of
 from vfal.control.target_filter import (
     ObservationOutcome,
     TargetFilter,
@@ -252,11 +252,8 @@ class VFALController:
         self._learn_online = m.learn_online
         self._adaptive_lambda = m.adaptive_lambda
         self._lateral_relief = dp.lateral_relief
-        self._search = (
-            (*dp.surface_search, math.ceil(c.surface_search.max_s / dt - 1e-9))
-            if dp.surface_search is not None
-            else None
-        )
+        self._search = dp.surface_search
+        self._search_max_cycles = cycles_of(c.surface_search.max_s, dt)
         self._search_cycles = 0
         self._contact_threshold_n = ins.contact_threshold_n
         self._f_max_n = dp.f_max_n
@@ -726,8 +723,8 @@ class VFALController:
                 p[2] - p_t[2],
                 -F[2],
                 insert_step_mm,
-                self._search[:2],
-                self._search_cycles < self._search[2],
+                self._search,
+                self._search_cycles < self._search_max_cycles,
             )
             if on_surface:
                 self.fins.reset()

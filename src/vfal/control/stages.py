@@ -97,6 +97,12 @@ class StageInputs(NamedTuple):
     vision_in_contact: bool = True
 
 
+def cycles_of(duration_s: float, control_period_s: float) -> int:
+    """Whole control cycles that cover ``duration_s`` [s]. The 1e-9 keeps an exact multiple
+    from rounding up on the division's float error (0.016 / 0.008 = 2.0000000000000004)."""
+    return math.ceil(duration_s / control_period_s - 1e-9)
+
+
 class StageMachine:
     """Transitions of :class:`Stage` (see the module docstring).
 
@@ -121,14 +127,12 @@ class StageMachine:
         max_retries: int,
         insert_timeout_s: float | None = None,
     ) -> None:
-        self._align_cycles = math.ceil(align_dwell_s / control_period_s - 1e-9)
-        # Cycles in CONTACT/INSERT after which the attempt ends (the same rounding as the dwells).
+        self._align_cycles = cycles_of(align_dwell_s, control_period_s)
+        # Cycles in CONTACT/INSERT after which the attempt ends.
         self._insert_cycles = (
-            None
-            if insert_timeout_s is None
-            else math.ceil(insert_timeout_s / control_period_s - 1e-9)
+            None if insert_timeout_s is None else cycles_of(insert_timeout_s, control_period_s)
         )
-        self._reacquire_cycles = math.ceil(reacquire_dwell_s / control_period_s - 1e-9)
+        self._reacquire_cycles = cycles_of(reacquire_dwell_s, control_period_s)
         self.max_retries = max_retries
         self.reset()
 
