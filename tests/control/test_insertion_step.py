@@ -58,6 +58,7 @@ def _record_decisions(ctl: VFALController) -> list[dict[str, Any]]:
         }
         pairs.clear()
         held, lam, u = fast(now_s, tool_p, tool_R, F_tool, fresh_force, lost)
+        ct = ctl.contact_tracker
         pred = None
         if ctl._needs_prediction_in_contact and not lost:
             # Asked again at the same time, the smoothed reference returns the same pose.
@@ -78,6 +79,8 @@ def _record_decisions(ctl: VFALController) -> list[dict[str, Any]]:
                 "lambda_reg": lam,
                 "u": np.array(u),
                 "twist_fb": np.array(ctl._twist_fb),
+                # The nut velocity the cycle used (the tracker updates before it is read).
+                "nut_v": ct.velocity_mm_s if ct is not None and ct.engaged else None,
             }
         )
         return held, lam, u
@@ -129,7 +132,7 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
     assert len(calls) > 20  # the run went through the contact stage (sync_vfal: 20 Hz)
     params = insertion_params(cfg)
     filter_velocity = cfg.method.terminal_velocity is TerminalVelocity.FILTER
-    n_learned = n_relieved = n_searched = 0
+    n_learned = n_relieved = n_searched = n_tracked = 0
     for c in calls:
         T_N, pred = c["T_base_N"], c["pred"]
         hole = (
@@ -146,7 +149,9 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
             c["lambda_reg"],
             params,
             c["search_left"],
+            c["nut_v"],
         )
+        n_tracked += c["nut_v"] is not None
         if params.surface_search is not None and hole is not None:
             n_searched += d.p[2] - hole_in_task_frame(T_N, hole)[2] < params.surface_search[1] and (
                 -d.F[2] > params.surface_search[0]
@@ -209,6 +214,11 @@ def test_readable_decision_equals_the_fast_path(case: str) -> None:
     if case == "vfal_plus_searching":
         assert n_searched > 0
     assert n_searched == 0 or cfg.method.surface_search
+    # The synthetic cell's fins make peaks, so the tracker engages where it is on and the nut
+    # goes in (in the searching case the detector restarts at each touch beside the hole).
+    if case in ("vfal_plus", "vfal_plus_relieving"):
+        assert n_tracked > 0
+    assert n_tracked == 0 or cfg.method.contact_tracking
 
 
 def _solve_tolerance(G: np.ndarray, d: Any, lambda_reg: float, params: Any) -> float:

@@ -71,6 +71,7 @@ def test_vfal_plus_is_vfal_with_exactly_its_ingredients() -> None:
         "target_filter.accel_psd_m2_s3",
         "insertion.insert_speed_m_s",
         "method.surface_search",
+        "method.contact_tracking",
     }
 
 
@@ -83,6 +84,7 @@ def test_each_ablation_removes_one_ingredient_and_gives_it_vfals_value() -> None
         "vfal_plus_steady_filter": "target_filter.accel_psd_m2_s3",
         "vfal_plus_slow_insert": "insertion.insert_speed_m_s",
         "vfal_plus_no_search": "method.surface_search",
+        "vfal_plus_no_tracking": "method.contact_tracking",
     }
     assert set(ablations) == {n for n in METHODS if n.startswith("vfal_plus_")}
     for name, field in ablations.items():

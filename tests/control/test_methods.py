@@ -39,6 +39,7 @@ PLUS_METHODS = {
     "vfal_plus_steady_filter",
     "vfal_plus_slow_insert",
     "vfal_plus_no_search",
+    "vfal_plus_no_tracking",
 }
 
 

@@ -266,6 +266,39 @@ class MethodConfig(StrictModel):
     """In contact, while the tip presses on the panel beside the bore (the tool not below the
     estimated entry plane), back off to a light touch and let the vision term slide it to the
     hole instead of pushing on to a jam (:class:`SurfaceSearchConfig`; beyond the paper)."""
+    contact_tracking: bool = False
+    """In contact, once a fin is through, take the terminal velocity's lateral part from the
+    held nut's motion measured through the gripper's spring, not from vision
+    (:class:`ContactTrackingConfig`, :mod:`vfal.control.contact_tracker`; beyond the paper)."""
+
+
+class ContactTrackingConfig(StrictModel):
+    """The contact tracker (beyond the paper, :mod:`vfal.control.contact_tracker`): the nut's
+    lateral position ``t_xy + F_xy / k`` from the tool point and the lateral force, filtered
+    with a constant-velocity model, in task-frame millimetres."""
+
+    gripper_lateral_stiffness_n_per_mm: float = Field(2.0, gt=0.0, le=1e4)
+    """k, the compliant gripper's lateral stiffness [N/mm]: a property of the tool, measured
+    once by pushing the held nut sideways against a gauge (chosen: the simulated TPU bowl's
+    2000 N/m; on seeds 1000-1099 of 2d_human_agile / 3d_agile 1.5 and 3 N/mm, a k 25 % low or
+    50 % high, gave 69 / 94 and 76 / 95 of 100 against 77 / 93: docs/control.md, VFAL+)."""
+    accel_psd_mm2_s3: float = Field(1000.0, gt=0.0, le=1e9)
+    """White-acceleration spectral density of the nut's lateral motion [mm^2/s^3] (chosen on
+    seeds 1000-1099 with ``measurement_std_mm``: q / r^2 from 500 to 2.8e5 /s^3 gave 59-77 of 100
+    on 2d_human_agile and 93-95 on 3d_agile, the slower filters the better on the former; the
+    table in docs/control.md, VFAL+)."""
+    measurement_std_mm: float = Field(1.0, gt=0.0, le=100.0)
+    """Std of one measurement of the nut's position [mm] (chosen: the nut's play in the bore
+    as the fins pass, about 1 mm, dominates the sensor noise over k, ~0.05 mm)."""
+    initial_speed_std_mm_s: float = Field(30.0, gt=0.0, le=1e4)
+    """Std of the initial velocity about the vision filter's at engagement [mm/s] (chosen: the
+    vision filter's velocity error at the agile bases' direction changes; 10 and 60 gave 77 and
+    74 of 100 on 2d_human_agile, 93 on 3d_agile)."""
+    min_fin_peaks: int = Field(1, ge=0, le=100)
+    """The tracker engages once this many fin peaks are counted in the attempt: a fin through
+    the panel means the nut is in the bore, which holds it (chosen: 0, engaging at contact,
+    reads the friction of a tip on the panel as a position and gave 53 of 100 against 68; 2
+    gave 64)."""
 
 
 class LateralReliefConfig(StrictModel):
@@ -337,6 +370,7 @@ class ControllerConfig(StrictModel):
     recovery: RecoveryConfig = RecoveryConfig()
     lateral_relief: LateralReliefConfig = LateralReliefConfig()
     surface_search: SurfaceSearchConfig = SurfaceSearchConfig()
+    contact_tracking: ContactTrackingConfig = ContactTrackingConfig()
     adaptive_lambda: AdaptiveLambdaConfig = AdaptiveLambdaConfig()
 
     @model_validator(mode="after")

@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from vfal.control.approach_tracker import ApproachTracker, PoseTarget, rate_limited
 from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
+from vfal.control.contact_tracker import ContactTracker
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
 from vfal.control.insertion_step import (
     DEG_TO_RAD,
@@ -255,6 +256,16 @@ class VFALController:
         self._search = dp.surface_search
         self._search_max_cycles = cycles_of(c.surface_search.max_s, dt)
         self._search_cycles = 0
+        ct = c.contact_tracking
+        # Beyond the paper: the held nut's lateral motion from the force, once engaged.
+        self.contact_tracker = (
+            ContactTracker(ct.accel_psd_mm2_s3, ct.measurement_std_mm, ct.initial_speed_std_mm_s)
+            if m.contact_tracking
+            else None
+        )
+        self._ct_k = ct.gripper_lateral_stiffness_n_per_mm
+        self._ct_peaks = ct.min_fin_peaks
+        self._ct_dv: Vec3 = (0.0, 0.0, 0.0)  # its lateral correction of v_ref (base, m/s)
         self._contact_threshold_n = ins.contact_threshold_n
         self._f_max_n = dp.f_max_n
         self._delta_n = dp.delta_n
@@ -546,6 +557,8 @@ class VFALController:
             self._h_m = c.tracker.standoff_m
         elif stage is Stage.CONTACT:
             self._search_cycles = 0
+            if self.contact_tracker is not None:
+                self.contact_tracker.reset()
             self._N_R = T_tool.rotation.copy()
             self._N_t = T_tool.position_m.copy()
             self._N_Rf = tuple(self._N_R.ravel().tolist())
@@ -700,6 +713,20 @@ class VFALController:
                 self._pair[:] = [*p_a, *F_a, *u_learn, 1.0, *F]  # s (19), wrench (6)
                 self.model.update_unchecked(self._pair_s, self._pair_y)
         v_n, target_dz_mm = self._reference_in_N(v_ref)
+        ct = self.contact_tracker
+        if ct is not None and fresh_force:
+            # Beyond the paper: the nut at t_xy + F_xy / k (vfal.control.contact_tracker), its
+            # velocity in place of the reference's lateral velocity once a fin is through.
+            k_ct = self._ct_k
+            mx, my = p[0] + F[0] / k_ct, p[1] + F[1] / k_ct
+            if ct.engaged:
+                vx, vy = ct.update(now_s, mx, my)
+            elif self.fins.peak_count >= self._ct_peaks:
+                vx, vy = v_n[0], v_n[1]
+                ct.start(now_s, mx, my, vx, vy)
+            if ct.engaged:
+                dvx, dvy = (vx - v_n[0]) * MM_TO_M, (vy - v_n[1]) * MM_TO_M
+                self._ct_dv = (n0 * dvx + n1 * dvy, n3 * dvx + n4 * dvy, n6 * dvx + n7 * dvy)
         if fresh_force:
             self._anchor = (p, F, now_s, v_n)
             self._u_accum = [0.0] * 6
@@ -791,10 +818,15 @@ class VFALController:
                     *fb[3:],
                 )
         twist: Sequence[float] = v_ref
+        if ct is not None and ct.engaged:
+            # (Through the twist's low-pass: unsmoothed, its noise through the arm's velocity
+            # loop ejected most nuts, 10 of 100 on 2d_human_agile.)
+            dv0, dv1, dv2 = self._ct_dv
+            twist = (v_ref[0] + dv0, v_ref[1] + dv1, v_ref[2] + dv2, *v_ref[3:])
         dz_rel_mm = u2 - target_dz_mm
         if dz_rel_mm != 0.0:
             v_dz = dz_rel_mm / self._decision_period_mm  # N's z axis is R_N's third column
-            twist = (v_ref[0] + n2 * v_dz, v_ref[1] + n5 * v_dz, v_ref[2] + n8 * v_dz, *v_ref[3:])
+            twist = (twist[0] + n2 * v_dz, twist[1] + n5 * v_dz, twist[2] + n8 * v_dz, *twist[3:])
         return _new_tuple(_Held, (position, quat_to_mat(quat), twist, quat)), lambda_reg, u
 
     def _reference_in_N(self, v_ref: Sequence[float]) -> tuple[list[float], float]:

@@ -15,8 +15,9 @@ convention):
 * ``F_expected``: eq. 1; ``u``: eq. 2's control (:func:`vision_regularised.solve_control`),
   then the z-speed normalisation and step clamps (:func:`vision_regularised.shape_step`);
 * the command ``N * pose(p + u)`` and its terminal twist: the reference velocity (the target's,
-  paper) plus the insertion speed the z step asks for relative to it; beside it the velocity
-  term of the control (``u`` over the decision time) and the lateral relief.
+  paper; laterally the contact tracker's nut velocity once it is engaged, VFAL+) plus the
+  insertion speed the z step asks for relative to it; beside it the velocity term of the
+  control (``u`` over the decision time) and the lateral relief.
 
 Frames and the rounding: rotations are composed with :mod:`vfal.spatial.so3` in the same order
 as the fast path (quaternions where it holds quaternions), so every piece but the eq. 2 solve
@@ -254,6 +255,26 @@ def command_in_base(T_base_N: Pose, p: FloatArray, u: FloatArray) -> tuple[Float
     return position_m, quat_mul(mat_to_quat(_mat3(T_base_N.rotation)), quat_exp(*r))
 
 
+def tracked_reference(
+    R_base_N: FloatArray,
+    twist_base_ref: FloatArray,
+    v_N_ref: FloatArray,
+    nut_velocity_mm_s: tuple[float, float],
+) -> FloatArray:
+    """The reference twist (6,) [m/s | rad/s, base frame] with its lateral part in N replaced
+    by the contact tracker's nut velocity (x, y) [mm/s] (:mod:`vfal.control.contact_tracker`):
+    ``twist_ref + R_N (v_nut - v_N_ref,xy, 0) / 1000``, ``v_N_ref`` (6,) the reference in N
+    (:func:`reference_in_task_frame`)."""
+    vx, vy = nut_velocity_mm_s
+    dv = ((vx - float(v_N_ref[0])) * MM_TO_M, (vy - float(v_N_ref[1])) * MM_TO_M)
+    R = _mat3(R_base_N)
+    twist = twist_base_ref.copy()
+    twist[:3] += np.array(
+        [R[0] * dv[0] + R[1] * dv[1], R[3] * dv[0] + R[4] * dv[1], R[6] * dv[0] + R[7] * dv[1]]
+    )
+    return twist
+
+
 def terminal_twist(
     R_base_N: FloatArray,
     twist_base_ref: FloatArray,
@@ -305,6 +326,7 @@ def insertion_decision(
     lambda_reg: float,
     params: InsertionParams,
     search_budget_left: bool = True,
+    nut_velocity_mm_s: tuple[float, float] | None = None,
 ) -> InsertionDecision:
     """One force-insert decision (module docstring), pure.
 
@@ -320,9 +342,12 @@ def insertion_decision(
         lambda_reg: lambda of eq. 2 [N^2/mm^2].
         params: :func:`insertion_params`.
         search_budget_left: The surface search may still back off in this attempt.
+        nut_velocity_mm_s: The engaged contact tracker's nut velocity in N (x, y) [mm/s],
+            which replaces the reference's lateral velocity in the terminal twist
+            (:func:`tracked_reference`); None: not engaged or off.
     """
     p, F = tool_in_task_frame(T_base_N, T_base_tool, wrench_tool)
-    _, target_dz_mm = reference_in_task_frame(
+    v_N_ref, target_dz_mm = reference_in_task_frame(
         T_base_N.rotation, twist_base_ref, params.decision_period_s
     )
     p_hole = None if hole is None else hole_in_task_frame(T_base_N, hole)
@@ -349,6 +374,11 @@ def insertion_decision(
     )
     position_m, quat = command_in_base(T_base_N, p, u)
     R_N = T_base_N.rotation
+    twist_ref = (
+        twist_base_ref
+        if nut_velocity_mm_s is None
+        else tracked_reference(R_N, twist_base_ref, v_N_ref, nut_velocity_mm_s)
+    )
     return InsertionDecision(
         p=p,
         F=F,
@@ -357,9 +387,7 @@ def insertion_decision(
         u=u,
         position_m=position_m,
         quat_base_tool=quat,
-        twist_terminal=terminal_twist(
-            R_N, twist_base_ref, u, target_dz_mm, params.decision_period_s
-        ),
+        twist_terminal=terminal_twist(R_N, twist_ref, u, target_dz_mm, params.decision_period_s),
         twist_feedback=feedback_twist(R_N, u, F, params.velocity_gain_per_s, params.lateral_relief),
     )
 

@@ -47,7 +47,9 @@ name                             what it is
                                  filter follow manoeuvres (acceleration PSD 3e-2 m^2/s^3),
                                  inserts at 7.5 mm/s instead of 5, and backs off to a light
                                  touch when the tip presses on the panel beside the bore
-                                 (the surface search).
+                                 (the surface search), and, once a fin is through, follows
+                                 the held nut's lateral motion measured through the
+                                 gripper's spring (:mod:`.contact_tracker`).
 ``vfal_plus_retreat``            Ablation of vfal_plus: retreats on a vision loss in contact.
 ``vfal_plus_no_relief``          Ablation of vfal_plus: without the lateral relief.
 ``vfal_plus_slow_twist``         Ablation of vfal_plus: VFAL's 0.1 s terminal-velocity
@@ -55,6 +57,7 @@ name                             what it is
 ``vfal_plus_steady_filter``      Ablation of vfal_plus: VFAL's target filter (PSD 6e-3).
 ``vfal_plus_slow_insert``        Ablation of vfal_plus: VFAL's 5 mm/s insertion speed.
 ``vfal_plus_no_search``          Ablation of vfal_plus: without the surface search.
+``vfal_plus_no_tracking``        Ablation of vfal_plus: without the contact tracker.
 ===============================  =============================================================
 
 The lambda ablation (1, 0.1, 0.01) is ``method_config("vfal", lambda_reg=...)``; lambda is a
@@ -119,6 +122,7 @@ _PLUS_KNOBS: dict[str, Any] = {
     "retreat_on_lost_in_contact": False,
     "lateral_relief": True,
     "surface_search": True,
+    "contact_tracking": True,
 }
 _PLUS_UPDATES: dict[str, Any] = {
     "terminal_velocity_smoothing_s": 0.05,
@@ -168,6 +172,7 @@ METHODS: dict[str, MethodSpec] = {
     "vfal_plus_steady_filter": _plus("vfal_plus_steady_filter", drop=("target_filter",)),
     "vfal_plus_slow_insert": _plus("vfal_plus_slow_insert", drop=("insertion",)),
     "vfal_plus_no_search": _plus("vfal_plus_no_search", {"surface_search": False}),
+    "vfal_plus_no_tracking": _plus("vfal_plus_no_tracking", {"contact_tracking": False}),
 }
 
 
