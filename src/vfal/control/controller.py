@@ -713,20 +713,6 @@ class VFALController:
                 self._pair[:] = [*p_a, *F_a, *u_learn, 1.0, *F]  # s (19), wrench (6)
                 self.model.update_unchecked(self._pair_s, self._pair_y)
         v_n, target_dz_mm = self._reference_in_N(v_ref)
-        ct = self.contact_tracker
-        if ct is not None and fresh_force:
-            # Beyond the paper: the nut at t_xy + F_xy / k (vfal.control.contact_tracker), its
-            # velocity in place of the reference's lateral velocity once a fin is through.
-            k_ct = self._ct_k
-            mx, my = p[0] + F[0] / k_ct, p[1] + F[1] / k_ct
-            if ct.engaged:
-                vx, vy = ct.update(now_s, mx, my)
-            elif self.fins.peak_count >= self._ct_peaks:
-                vx, vy = v_n[0], v_n[1]
-                ct.start(now_s, mx, my, vx, vy)
-            if ct.engaged:
-                dvx, dvy = (vx - v_n[0]) * MM_TO_M, (vy - v_n[1]) * MM_TO_M
-                self._ct_dv = (n0 * dvx + n1 * dvy, n3 * dvx + n4 * dvy, n6 * dvx + n7 * dvy)
         if fresh_force:
             self._anchor = (p, F, now_s, v_n)
             self._u_accum = [0.0] * 6
@@ -757,6 +743,21 @@ class VFALController:
                 self.fins.reset()
                 if insert_step_mm < 0.0:
                     self._search_cycles += 1
+        ct = self.contact_tracker
+        if ct is not None and fresh_force:
+            # Beyond the paper: the nut at t_xy + F_xy / k (vfal.control.contact_tracker), its
+            # velocity in place of the reference's lateral velocity once a fin is through
+            # (counted after the surface search's reset: a touch beside the bore is no fin).
+            k_ct = self._ct_k
+            mx, my = p[0] + F[0] / k_ct, p[1] + F[1] / k_ct
+            if ct.engaged:
+                vx, vy = ct.update(now_s, mx, my)
+            elif self.fins.peak_count >= self._ct_peaks:
+                vx, vy = v_n[0], v_n[1]
+                ct.start(now_s, mx, my, vx, vy)
+            if ct.engaged:
+                dvx, dvy = (vx - v_n[0]) * MM_TO_M, (vy - v_n[1]) * MM_TO_M
+                self._ct_dv = (n0 * dvx + n1 * dvy, n3 * dvx + n4 * dvy, n6 * dvx + n7 * dvy)
         # Along z the regulariser's target is the insertion progress itself, not the entry
         # (the tool is meant to go past it); z is normalised after the solve anyway.
         p_t[2] = p[2] + target_dz_mm + insert_step_mm
