@@ -92,3 +92,40 @@ def test_not_engaged_does_nothing_and_bad_input_is_refused() -> None:
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="measurement_std_mm"):
             ContactTracker(Q, bad, V0_STD)
+
+
+def test_the_controller_engages_it_at_the_first_fin_and_drops_it_at_a_new_contact() -> None:
+    # Closed loop on the synthetic cell (tests/control/synthetic_cell.py), a moving hole: in
+    # contact the tracker is off until the cycle whose fin detector has counted a peak, on from
+    # then to the end of that contact, and off again at every new contact (a retry starts
+    # afresh). (Outside contact its state is kept but not read: only the force solve uses it.)
+    from vfal.control import VFALController, method_config
+    from vfal.control.stages import Stage
+
+    from .synthetic_cell import SyntheticCell, run_closed_loop
+
+    ctl = VFALController(method_config("vfal_plus"))
+    tracker = ctl.contact_tracker
+    assert tracker is not None
+    seen: list[tuple[Stage, int, bool]] = []
+    step = ctl.step
+
+    def spy(*args, **kwargs):  # type: ignore[no-untyped-def]
+        cmd = step(*args, **kwargs)
+        seen.append((cmd.stage, ctl.fins.peak_count, tracker.engaged))
+        return cmd
+
+    ctl.step = spy  # type: ignore[method-assign]
+    cell = SyntheticCell(hole_velocity_m_s=np.array([0.01, -0.006, 0.0]), seed=5)
+    run_closed_loop(ctl, cell)
+    contact = (Stage.CONTACT, Stage.INSERT)
+    assert any(e for _, _, e in seen), "the insertion went through a fin"
+    for (stage, peaks, engaged), (prev_stage, _, prev_engaged) in zip(seen[1:], seen, strict=False):
+        if engaged and stage in contact:
+            assert peaks >= 1
+        if stage is Stage.CONTACT and prev_stage not in contact:
+            assert not engaged  # a new contact starts without it
+        if prev_engaged and stage in contact and prev_stage in contact:
+            assert engaged  # once on, it stays on through the contact
+    # The vfal method has none.
+    assert VFALController(method_config("vfal")).contact_tracker is None
