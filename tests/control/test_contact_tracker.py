@@ -55,7 +55,7 @@ def test_covariance_settles_on_the_riccati_solution() -> None:
     H = np.array([[1.0, 0.0]])
     P_prior = solve_discrete_are(F.T, H.T, Qd, np.array([[R_STD**2]]))
     P_post = P_prior - P_prior @ H.T @ H @ P_prior / (H @ P_prior @ H.T + R_STD**2)
-    a, c, d = tr._P
+    a, c, d = tr.covariance
     # The iteration converges geometrically; after 3000 steps only roundoff is left.
     np.testing.assert_allclose([a, c, d], [P_post[0, 0], P_post[0, 1], P_post[1, 1]], rtol=1e-9)
 

@@ -296,9 +296,10 @@ class ContactTrackingConfig(StrictModel):
     74 of 100 on 2d_human_agile, 93 on 3d_agile)."""
     min_fin_peaks: int = Field(1, ge=0, le=100)
     """The tracker engages once this many fin peaks are counted in the attempt: a fin through
-    the panel means the nut is in the bore, which holds it (chosen: 0, engaging at contact,
-    reads the friction of a tip on the panel as a position and gave 53 of 100 against 68; 2
-    gave 64)."""
+    the panel means the nut is in the bore, which holds it (chosen: with the first filter tried,
+    q 6400 mm^2/s^3 and r 0.3 mm, on seeds 1000-1099 of 2d_human_agile, 0, engaging at contact,
+    which reads a tip dragged on the panel as the hole, gave 53 of 100 against 68 at 1; 2 gave
+    64)."""
 
 
 class LateralReliefConfig(StrictModel):

@@ -63,6 +63,11 @@ class ContactTracker:
         return self._v
 
     @property
+    def covariance(self) -> tuple[float, float, float]:
+        """(P00 [mm^2], P01 [mm^2/s], P11 [mm^2/s^2]) of either axis after the last update."""
+        return self._P
+
+    @property
     def position_mm(self) -> tuple[float, float]:
         """The filtered nut position (x, y) [mm]."""
         return self._x

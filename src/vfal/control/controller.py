@@ -265,7 +265,6 @@ class VFALController:
         )
         self._ct_k = ct.gripper_lateral_stiffness_n_per_mm
         self._ct_peaks = ct.min_fin_peaks
-        self._ct_dv: Vec3 = (0.0, 0.0, 0.0)  # its lateral correction of v_ref (base, m/s)
         self._contact_threshold_n = ins.contact_threshold_n
         self._f_max_n = dp.f_max_n
         self._delta_n = dp.delta_n
@@ -751,13 +750,9 @@ class VFALController:
             k_ct = self._ct_k
             mx, my = p[0] + F[0] / k_ct, p[1] + F[1] / k_ct
             if ct.engaged:
-                vx, vy = ct.update(now_s, mx, my)
+                ct.update(now_s, mx, my)
             elif self.fins.peak_count >= self._ct_peaks:
-                vx, vy = v_n[0], v_n[1]
-                ct.start(now_s, mx, my, vx, vy)
-            if ct.engaged:
-                dvx, dvy = (vx - v_n[0]) * MM_TO_M, (vy - v_n[1]) * MM_TO_M
-                self._ct_dv = (n0 * dvx + n1 * dvy, n3 * dvx + n4 * dvy, n6 * dvx + n7 * dvy)
+                ct.start(now_s, mx, my, v_n[0], v_n[1])
         # Along z the regulariser's target is the insertion progress itself, not the entry
         # (the tool is meant to go past it); z is normalised after the solve anyway.
         p_t[2] = p[2] + target_dz_mm + insert_step_mm
@@ -820,10 +815,17 @@ class VFALController:
                 )
         twist: Sequence[float] = v_ref
         if ct is not None and ct.engaged:
-            # (Through the twist's low-pass: unsmoothed, its noise through the arm's velocity
-            # loop ejected most nuts, 10 of 100 on 2d_human_agile.)
-            dv0, dv1, dv2 = self._ct_dv
-            twist = (v_ref[0] + dv0, v_ref[1] + dv1, v_ref[2] + dv2, *v_ref[3:])
+            # The nut's lateral velocity in place of the reference's: v_ref + R_N (v_nut -
+            # v_ref,N)_xy. (Through the twist's low-pass: unsmoothed, its noise through the
+            # arm's velocity loop ejected most nuts, 10 of 100 on 2d_human_agile.)
+            vx, vy = ct.velocity_mm_s
+            dvx, dvy = (vx - v_n[0]) * MM_TO_M, (vy - v_n[1]) * MM_TO_M
+            twist = (
+                v_ref[0] + (n0 * dvx + n1 * dvy),
+                v_ref[1] + (n3 * dvx + n4 * dvy),
+                v_ref[2] + (n6 * dvx + n7 * dvy),
+                *v_ref[3:],
+            )
         dz_rel_mm = u2 - target_dz_mm
         if dz_rel_mm != 0.0:
             v_dz = dz_rel_mm / self._decision_period_mm  # N's z axis is R_N's third column
