@@ -208,15 +208,16 @@ class SimCell:
         assert np.shares_memory(self._act_servo_q, d.act)
         assert self._act_base.size == 0 or np.shares_memory(self._act_base_q, d.act)
         self._has_base = bool(self.a_base_p.size)
-        # Both actuators of a joint take the same velocity command each period: views that
-        # write the pair with one assignment. The servo's are 0-5 (position) and 6-11
-        # (velocity); each base axis's are declared as a (position, velocity) pair.
+        # Both actuators of a joint take the same velocity command each period. The servo's
+        # are 0-5 (position) and 6-11 (velocity): a view that writes the pair with one
+        # assignment. Each base axis's are declared as a (position, velocity) pair, from
+        # ctrl[b0] on: written as two consecutive entries.
         self._ctrl_servo = d.ctrl[0:12].reshape(2, 6)
         n_base = int(self.a_base_p.size)
         b0 = int(self.a_base_p[0]) if n_base else 0
         assert self.a_base_p.tolist() == list(range(b0, b0 + 2 * n_base, 2))
         assert self.a_base_v.tolist() == list(range(b0 + 1, b0 + 2 * n_base, 2))
-        self._ctrl_base = d.ctrl[b0 : b0 + 2 * n_base].reshape(n_base, 2).T
+        self._ctrl, self._ctrl_base_first = d.ctrl, b0
         self._lateral_k_n_m = float(self.scenario.gripper.lateral_stiffness_n_m)
         self._eject_n = float(self.scenario.gripper.eject_lateral_force_n)
 
@@ -355,8 +356,14 @@ class SimCell:
             self._move_occluder()
         # Base drive: the velocity that carries the integrated setpoint to the generator's.
         if self._has_base:
+            # Both actuators of each axis (position, velocity: consecutive ctrl entries) take
+            # the same velocity; on Python floats, (sp - q) / h element by element, the same
+            # IEEE operations as the array expression at a fraction of its cost on 1-3 axes.
             sp = self.drive.advance(h)
-            self._ctrl_base[:] = (sp - self._act_base_q) / h
+            ctrl, i = self._ctrl, self._ctrl_base_first
+            for s, q in zip(sp.tolist(), self._act_base_q.tolist(), strict=True):
+                ctrl[i] = ctrl[i + 1] = (s - q) / h
+                i += 2
         # Servo reference: integrate the filter, then command the velocity that carries the
         # integrator state exactly to the new reference by the end of this period.
         self.robot._apply_pending()
@@ -416,13 +423,13 @@ class SimCell:
         self.jammed = fin.jammed
         k_lat = fin.lateral_stiffness_n_m
         # Rows fin_z, fin_x, fin_y of force = b0 + b1 * length, exact at the present state.
-        # Centring acts about the axis crossing; expressed about the tip's offset. One write
-        # for the three actuators.
-        self._fin_bias[:] = [
-            [fin.force_n - fin.stiffness_n_m * depth, fin.stiffness_n_m],
-            [-k_lat * (c0 - p0), -k_lat],
-            [-k_lat * (c1 - p1), -k_lat],
-        ]
+        # Centring acts about the axis crossing; expressed about the tip's offset. Written
+        # entry by entry (six item writes cost half of one write of a nested list, which
+        # NumPy parses first).
+        b = self._fin_bias
+        b[0, 0], b[0, 1] = fin.force_n - fin.stiffness_n_m * depth, fin.stiffness_n_m
+        b[1, 0], b[1, 1] = -k_lat * (c0 - p0), -k_lat
+        b[2, 0], b[2, 1] = -k_lat * (c1 - p1), -k_lat
         self._drag_level_n[0] = fin.drag_n
 
     def lateral_spring_force_n(self) -> float:
