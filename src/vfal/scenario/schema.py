@@ -278,7 +278,9 @@ class MotorConfig(StrictModel):
     speed_scale: Range = _range(0.8, 1.2)
     """Per-trial scale of all segment velocities."""
     start_phase_s: Range = _range(0.0, 3.0)
-    """Per-trial time offset into the trajectory [s]."""
+    """Per-trial time offset into the trajectory [s]. The default spans the first leg only, so
+    the time a method's insertion begins decides which of the legs' direction changes it meets
+    (docs/control.md, VFAL+: the standoff)."""
 
 
 class HumanConfig(StrictModel):
