@@ -96,7 +96,11 @@ def probe_cmd(
 @app.command("run")
 def run_cmd(
     method: Annotated[
-        str, typer.Option(help="A method name (see vfal.control.method_names).")
+        str,
+        typer.Option(
+            help="A method name (see vfal.control.method_names), or a variant of one: "
+            "NAME[field=value,...] sets fields of its ControllerConfig (vfal.control.methods)."
+        ),
     ] = "vfal",
     scenario: Annotated[str, typer.Option(help="Built-in scenario name or a YAML file.")] = "1d",
     seed: Annotated[
@@ -140,10 +144,10 @@ def run_cmd(
 
     Example: vfal run --method vfal --scenario fixed --seed 0 --video runs/fixed.mp4 --json
     """
-    from vfal.control import method_names
+    from vfal.control import method_problem
 
-    if method not in method_names():
-        _fail(f"unknown method '{method}': allowed values {method_names()}")
+    if (problem := method_problem(method)) is not None:
+        _fail(problem)
     try:
         scn = load_scenario(scenario)
     except ScenarioError as err:

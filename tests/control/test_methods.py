@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from vfal.control import METHODS, Stage, VFALController, method_config, method_names
+from vfal.control import (
+    METHODS,
+    Stage,
+    VFALController,
+    method_config,
+    method_names,
+    method_problem,
+    parse_method,
+)
 from vfal.control.config import ContactPolicy, ControllerConfig, TerminalVelocity
 from vfal.control.lml import prior_G
 
@@ -254,3 +264,87 @@ def test_each_fair_ablation_is_its_method_with_one_change(
     a[section][key] = b[section][key]
     a["method"]["name"] = b["method"]["name"]
     assert a == b
+
+
+# -- variants: NAME[field=value,...] ----------------------------------------------------------
+
+
+def _differences(a: dict[str, object], b: dict[str, object], path: str = "") -> set[str]:
+    """Dotted paths where two model dumps differ."""
+    out: set[str] = set()
+    for k in a.keys() | b.keys():
+        x, y = a.get(k), b.get(k)
+        if isinstance(x, dict) and isinstance(y, dict):
+            out |= _differences(x, y, f"{path}{k}.")
+        elif x != y:
+            out.add(f"{path}{k}")
+    return out
+
+
+def test_a_variant_parses_to_nested_typed_updates() -> None:
+    assert parse_method("vfal") == ("vfal", {})
+    base, updates = parse_method(
+        "vfal_plus[tracker.standoff_m=0.01, contact_tracking.caught_x=null,method.jam_recovery="
+        "false,fin_peaks.min_separation_cycles=3]"
+    )
+    assert base == "vfal_plus"
+    assert updates == {
+        "tracker": {"standoff_m": 0.01},
+        "contact_tracking": {"caught_x": None},
+        "method": {"jam_recovery": False},
+        "fin_peaks": {"min_separation_cycles": 3},
+    }
+
+
+def test_a_variant_changes_exactly_its_fields_over_its_method() -> None:
+    for name in ("vfal", "vfal_plus", "admittance"):
+        base = method_config(name).model_dump()
+        variant = method_config(f"{name}[tracker.standoff_m=0.01,insertion.delta_n=2]")
+        assert variant.tracker.standoff_m == 0.01 and variant.insertion.delta_n == 2.0
+        assert _differences(base, variant.model_dump()) == {
+            "tracker.standoff_m",
+            "insertion.delta_n",
+        }
+        # Over the method's own settings, not the defaults: VFAL+'s 7.5 mm/s stays.
+        assert variant.insertion.insert_speed_m_s == method_config(name).insertion.insert_speed_m_s
+    # A field set to the method's own value is the method itself.
+    assert method_config("vfal_plus[insertion.insert_speed_m_s=0.0075]") == method_config(
+        "vfal_plus"
+    )
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("lml[tracker.standoff_m=0.01]", "unknown method 'lml'"),
+        ("telepathy", "unknown method 'telepathy'"),
+        (
+            "vfal[tracker.standoff_m=-1]",
+            r"tracker\.standoff_m = -1: Input should be greater than 0",
+        ),
+        ("vfal[tracker.standof_m=0.01]", r"tracker\.standof_m = 0\.01: unknown field"),
+        ("vfal[tracker.standoff_m]", r"expected FIELD=VALUE, got 'tracker\.standoff_m'"),
+        ("vfal[tracker.standoff_m=0.01,tracker.standoff_m=0.02]", "set twice"),
+        ("vfal[tracker=1,tracker.standoff_m=0.02]", "set twice"),
+        ("vfal[insertion.lambda_reg={a: 1}]", "not a scalar"),
+    ],
+)
+def test_a_bad_method_name_is_refused_naming_what_is_wrong(name: str, message: str) -> None:
+    problem = method_problem(name)
+    assert problem is not None
+    assert re.search(message, problem), problem
+    with pytest.raises((KeyError, ValueError)):
+        method_config(name)
+    assert method_problem("vfal_plus[tracker.standoff_m=0.01]") is None
+
+
+def test_a_variant_that_repeats_its_method_runs_the_same_trial() -> None:
+    from vfal.runtime import run_trial
+    from vfal.scenario import load_scenario
+
+    scn = load_scenario("1d")
+    a = run_trial(scn, "vfal", 3).to_json()
+    b = run_trial(scn, "vfal[insertion.lambda_reg=0.1]", 3).to_json()
+    assert b["method"] == "vfal[insertion.lambda_reg=0.1]"
+    for key in ("success", "failure_reason", "wrench_mse", "duration_s", "fin_peaks"):
+        assert a[key] == b[key]  # the same configuration: the same trial, bit for bit

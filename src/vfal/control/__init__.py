@@ -12,7 +12,14 @@ from vfal.control.config import ControllerConfig
 from vfal.control.controller import ControlCommand, StepInfo, VFALController
 from vfal.control.fin_peaks import FinEvent, FinPeakDetector
 from vfal.control.lml import LinearForceModel
-from vfal.control.methods import METHODS, MethodSpec, method_config, method_names
+from vfal.control.methods import (
+    METHODS,
+    MethodSpec,
+    method_config,
+    method_names,
+    method_problem,
+    parse_method,
+)
 from vfal.control.stages import Event, Stage, StageInputs, StageMachine
 from vfal.control.target_filter import (
     ObservationOutcome,
@@ -43,4 +50,6 @@ __all__ = [
     "VFALController",
     "method_config",
     "method_names",
+    "method_problem",
+    "parse_method",
 ]

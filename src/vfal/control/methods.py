@@ -60,6 +60,12 @@ name                             what it is
 ``vfal_plus_no_tracking``        Ablation of vfal_plus: without the contact tracker.
 ===============================  =============================================================
 
+A variant of a named method is written ``NAME[field=value,...]``: the method with fields of its
+:class:`~vfal.control.config.ControllerConfig` set, by their dotted paths, to YAML scalars, e.g.
+``vfal_plus[tracker.standoff_m=0.01,contact_tracking.measurement_std_mm=0.5]``. It is a method
+name like any other (``vfal run --method``, ``vfal bench sweep --method``; results lines carry
+it whole), so that a tuning run can be repeated from its own record (:func:`parse_method`).
+
 The lambda ablation (1, 0.1, 0.01) is ``method_config("vfal", lambda_reg=...)``; lambda is a
 parameter of every vision-regularised method. The recoveries (paper, end of Method) are part
 of VFAL: the fin-peak jam recovery is on for the VFAL family and off for the baselines (i)-(iii),
@@ -70,10 +76,14 @@ those that use vision do.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import yaml
+
+from vfal.config import ConfigError, validate_model
 from vfal.control.config import (
     ContactPolicy,
     ControllerConfig,
@@ -180,6 +190,66 @@ def method_names() -> list[str]:
     return list(METHODS)
 
 
+_VARIANT = re.compile(r"([A-Za-z0-9_]+)\[(.*)\]", re.DOTALL)
+
+
+def parse_method(name: str) -> tuple[str, dict[str, Any]]:
+    """A method name as ``(named method, ControllerConfig updates)``: ``NAME`` gives no updates,
+    ``NAME[a.b=1,c=true]`` the nested updates ``{"a": {"b": 1}, "c": True}`` (values are YAML
+    scalars). Whether the fields exist and the values are allowed is checked by
+    :func:`method_config`.
+
+    Raises:
+        KeyError: the named method is unknown. ConfigError: a variant that does not parse.
+    """
+    m = _VARIANT.fullmatch(name)
+    base, body = (m.group(1), m.group(2)) if m else (name, None)
+    if base not in METHODS:
+        raise KeyError(f"unknown method {base!r}; known: {', '.join(METHODS)}")
+    updates: dict[str, Any] = {}
+    if body is None:
+        return base, updates
+    for item in body.split(","):
+        path, eq, text = item.partition("=")
+        keys = path.strip().split(".")
+        if not eq or not all(keys):
+            raise ConfigError(f"method {name!r}: expected FIELD=VALUE, got {item.strip()!r}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ConfigError(
+                f"method {name!r}: {path.strip()} = {text.strip()!r}: not a YAML scalar"
+            ) from None
+        if isinstance(value, dict | list):
+            raise ConfigError(f"method {name!r}: {path.strip()} = {text.strip()!r}: not a scalar")
+        node = updates
+        for k in keys[:-1]:
+            child = node.setdefault(k, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"method {name!r}: {path.strip()} set twice")
+            node = child
+        if keys[-1] in node:
+            raise ConfigError(f"method {name!r}: {path.strip()} set twice")
+        node[keys[-1]] = value
+    return base, updates
+
+
+def method_problem(name: str) -> str | None:
+    """What is wrong with a method name (unknown, or a variant that does not parse or
+    validate), in one message; None for a usable name."""
+    try:
+        method_config(name)
+    except KeyError:
+        base = m.group(1) if (m := _VARIANT.fullmatch(name)) else name
+        return (
+            f"unknown method '{base}': allowed values {method_names()}, each also as a variant "
+            "NAME[field=value,...]"
+        )
+    except ValueError as err:  # a variant's ConfigError, or a method's own check
+        return str(err)
+    return None
+
+
 def method_config(
     name: str,
     base: ControllerConfig | None = None,
@@ -190,17 +260,18 @@ def method_config(
     """The :class:`ControllerConfig` of a named method.
 
     Args:
-        name: One of :func:`method_names`.
+        name: One of :func:`method_names`, or a variant of one (``NAME[field=value,...]``).
         base: Shared settings (world numbers, gains); default :class:`ControllerConfig()`.
         lambda_reg: Overrides lambda of a vision-regularised method (the lambda ablation).
         **overrides: Further fields of :class:`MethodConfig` (e.g. ``jam_recovery=True``).
 
     Raises:
         KeyError: unknown name. ValueError: lambda for a method that has none (force-only or
-            vision-only), or an invalid override.
+            vision-only), or an invalid override; a ConfigError (a ValueError) for a variant
+            (``NAME[field=value,...]``, :func:`parse_method`) that does not parse or validate.
     """
-    if name not in METHODS:
-        raise KeyError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
+    full_name = name
+    name, variant = parse_method(name) if name not in METHODS else (name, {})
     spec = METHODS[name]
     method, compensate = spec.method, spec.compensate_latency
     cfg = base if base is not None else ControllerConfig()
@@ -216,15 +287,20 @@ def method_config(
     tf: TargetFilterConfig = cfg.target_filter.model_copy(update={"compensate_latency": compensate})
     if overrides:
         method = MethodConfig.model_validate({**method.model_dump(), **overrides})
+    data = {
+        **cfg.model_dump(),
+        "method": method.model_dump(),
+        "insertion": insertion.model_dump(),
+        "target_filter": tf.model_dump(),
+    }
+    if variant:
+        # A variant's fields last, over everything the method sets: a ConfigError naming the
+        # field, the value and what is allowed.
+        return validate_model(
+            ControllerConfig, _merged(data, variant), f"method {full_name!r}", kind="variant"
+        )
     # Re-validate the whole (model_copy does not validate its updates).
-    return ControllerConfig.model_validate(
-        {
-            **cfg.model_dump(),
-            "method": method.model_dump(),
-            "insertion": insertion.model_dump(),
-            "target_filter": tf.model_dump(),
-        }
-    )
+    return ControllerConfig.model_validate(data)
 
 
 def _merged(data: dict[str, Any], updates: Mapping[str, Any]) -> dict[str, Any]:

@@ -39,7 +39,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from vfal.config import ConfigError, StrictModel, load_yaml_model, validate_model
-from vfal.control.methods import method_names
+from vfal.control.methods import method_problem
 from vfal.drivers.addresses import ip_literal
 from vfal.drivers.camera.realsense import RealSenseConfig
 from vfal.drivers.estimator.link import EstimatorLinkConfig
@@ -414,7 +414,8 @@ class TaskSection(StrictModel):
 
     Attributes:
         method: The controller's method (a name of ``vfal.control.method_names()``: ``vfal``,
-            the paper's, or ``vfal_plus``, this project's, for instance).
+            the paper's, or ``vfal_plus``, this project's, for instance; or a variant of one,
+            ``NAME[field=value,...]``, :mod:`vfal.control.methods`).
         insert_timeout_s: Longest time one attempt may stay in contact without completing or
             jamming; then it ends as a jam does (lift, re-approach, a retry counted against
             ``max_retries``) [s]; null: no limit (the paper's VFAL has none, and a stalled
@@ -433,8 +434,8 @@ class TaskSection(StrictModel):
     @field_validator("method")
     @classmethod
     def _known_method(cls, v: str) -> str:
-        if v not in method_names():
-            raise ValueError(f"unknown method; allowed values {method_names()}")
+        if (problem := method_problem(v)) is not None:
+            raise ValueError(problem)
         return v
 
 

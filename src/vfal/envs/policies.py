@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vfal.control import TargetObservation, VFALController, method_names
+from vfal.control import TargetObservation, VFALController, method_problem
 from vfal.envs.insertion import MovableHoleInsertionEnv, observed_wrench, pose_from12
 from vfal.interfaces import ToolState
 
@@ -27,14 +27,15 @@ class ReferencePolicy:
     """One of the project's methods as a policy (see the module docstring).
 
     Args:
-        method: A method name (``vfal.control.method_names()``).
+        method: A method name (``vfal.control.method_names()``, or a variant of one:
+            ``vfal.control.methods``).
         env: The environment it acts in (its task frame scales the actions).
         lambda_reg: Override of the method's lambda (as ``vfal run --lambda``).
     """
 
     def __init__(self, method: str, env: Any, *, lambda_reg: float | None = None) -> None:
-        if method not in method_names():
-            raise ValueError(f"unknown method '{method}': allowed values {method_names()}")
+        if (problem := method_problem(method)) is not None:
+            raise ValueError(problem)
         inner = env.unwrapped
         if not isinstance(inner, MovableHoleInsertionEnv):
             raise TypeError(f"a reference policy acts in {MovableHoleInsertionEnv.__name__}")

@@ -154,7 +154,7 @@ def resolve_tables(
 ) -> list[TableDef]:
     """The named tables (all when none), optionally on another scenario and restricted to
     some methods; every name checked."""
-    from vfal.control import method_names
+    from vfal.control import method_names, method_problem
     from vfal.experiments.tables import table_names
 
     names = list(names) or table_names()
@@ -165,8 +165,8 @@ def resolve_tables(
         except KeyError as err:
             raise BenchError(str(err.args[0])) from None
     for m in methods:
-        if m not in method_names():
-            raise BenchError(f"unknown method '{m}': allowed values {method_names()}")
+        if (problem := method_problem(m)) is not None:
+            raise BenchError(problem)
     for t in tables:
         for c in t.cells:
             if c.method not in method_names():

@@ -84,13 +84,13 @@ def sweep_tables(
 ) -> tuple[list[TableDef], dict[str, dict[str, Any]]]:
     """The sweep as one table, its variant scenarios written to ``out_dir/scenarios``, and the
     ``sweep`` field of each variant's results lines (by scenario name)."""
-    from vfal.control import method_names
+    from vfal.control import method_problem
 
     if not methods:
         raise SweepError("a sweep needs at least one --method")
     for m in methods:
-        if m not in method_names():
-            raise SweepError(f"unknown method '{m}': allowed values {method_names()}")
+        if (problem := method_problem(m)) is not None:
+            raise SweepError(problem)
     try:
         base = load_scenario(base_ref)
     except ScenarioError as err:
