@@ -283,17 +283,21 @@ def _differences(a: dict[str, object], b: dict[str, object], path: str = "") -> 
 
 def test_a_variant_parses_to_nested_typed_updates() -> None:
     assert parse_method("vfal") == ("vfal", {})
-    base, updates = parse_method(
-        "vfal_plus[tracker.standoff_m=0.01, contact_tracking.caught_x=null,method.jam_recovery="
-        "false,fin_peaks.min_separation_cycles=3]"
+    name = (
+        "vfal_plus[tracker.standoff_m=0.01, insertion.axial_stiffness_floor_n_per_mm=null,"
+        "method.jam_recovery=false,contact_tracking.min_fin_peaks=2]"
     )
+    base, updates = parse_method(name)
     assert base == "vfal_plus"
     assert updates == {
         "tracker": {"standoff_m": 0.01},
-        "contact_tracking": {"caught_x": None},
+        "insertion": {"axial_stiffness_floor_n_per_mm": None},
         "method": {"jam_recovery": False},
-        "fin_peaks": {"min_separation_cycles": 3},
+        "contact_tracking": {"min_fin_peaks": 2},
     }
+    cfg = method_config(name)  # the values keep their YAML types through validation
+    assert cfg.insertion.axial_stiffness_floor_n_per_mm is None
+    assert cfg.method.jam_recovery is False and cfg.contact_tracking.min_fin_peaks == 2
 
 
 def test_a_variant_changes_exactly_its_fields_over_its_method() -> None:

@@ -205,7 +205,10 @@ def parse_method(name: str) -> tuple[str, dict[str, Any]]:
     m = _VARIANT.fullmatch(name)
     base, body = (m.group(1), m.group(2)) if m else (name, None)
     if base not in METHODS:
-        raise KeyError(f"unknown method {base!r}; known: {', '.join(METHODS)}")
+        raise KeyError(
+            f"unknown method '{base}': allowed values {list(METHODS)}, each also as a variant "
+            "NAME[field=value,...]"
+        )
     updates: dict[str, Any] = {}
     if body is None:
         return base, updates
@@ -239,12 +242,8 @@ def method_problem(name: str) -> str | None:
     validate), in one message; None for a usable name."""
     try:
         method_config(name)
-    except KeyError:
-        base = m.group(1) if (m := _VARIANT.fullmatch(name)) else name
-        return (
-            f"unknown method '{base}': allowed values {method_names()}, each also as a variant "
-            "NAME[field=value,...]"
-        )
+    except KeyError as err:
+        return str(err.args[0])
     except ValueError as err:  # a variant's ConfigError, or a method's own check
         return str(err)
     return None
@@ -271,7 +270,7 @@ def method_config(
             (``NAME[field=value,...]``, :func:`parse_method`) that does not parse or validate.
     """
     full_name = name
-    name, variant = parse_method(name) if name not in METHODS else (name, {})
+    name, variant = parse_method(name)
     spec = METHODS[name]
     method, compensate = spec.method, spec.compensate_latency
     cfg = base if base is not None else ControllerConfig()
