@@ -393,8 +393,11 @@ class SimCell:
     def _tip_from_hole(self) -> tuple[list[float], float, float, float]:
         """R_h row-major and the tip's position relative to the hole's origin (world frame), as
         Python floats."""
-        x, y, z = (self._x_tip - self._x_hole).tolist()
-        return self._R_hole.tolist(), x, y, z
+        # (x_tip - x_hole on Python floats: the same subtractions, for half the cost of the
+        # NumPy operation on 3-vectors, every period.)
+        t0, t1, t2 = self._x_tip.tolist()
+        h0, h1, h2 = self._x_hole.tolist()
+        return self._R_hole.tolist(), t0 - h0, t1 - h1, t2 - h2
 
     def _tip_in_hole(self) -> TipInHole:
         """Where the nut tip is in the hole frame, and where its axis crosses the panel's top
@@ -479,7 +482,9 @@ class SimCell:
         # Gravity (0, 0, -g) seen in the site frame is -g times R_ft's third row.
         mg = -self._payload_mass_kg * GRAVITY_M_S2
         wx, wy, wz = mg * r[6], mg * r[7], mg * r[8]
-        c0, c1, c2 = (self._com_mount - self._x_ft).tolist()
+        m0, m1, m2 = self._com_mount.tolist()  # com_mount - x_ft on Python floats, as above
+        f0, f1, f2 = self._x_ft.tolist()
+        c0, c1, c2 = m0 - f0, m1 - f1, m2 - f2
         cx = c0 * r[0] + c1 * r[3] + c2 * r[6]  # com in the site frame: R_ft^T c
         cy = c0 * r[1] + c1 * r[4] + c2 * r[7]
         cz = c0 * r[2] + c1 * r[5] + c2 * r[8]
@@ -541,7 +546,9 @@ class SimCell:
             fy = m[3] * a0 + m[4] * a1 + m[5] * a2
             fz = m[6] * a0 + m[7] * a1 + m[8] * a2
             r = self._R_ft.tolist()
-            dx, dy, dz = (self._x_tip - self._x_ft).tolist()
+            t0, t1, t2 = self._x_tip.tolist()  # x_tip - x_ft on Python floats, as above
+            f0, f1, f2 = self._x_ft.tolist()
+            dx, dy, dz = t0 - f0, t1 - f1, t2 - f2
             rx = r[0] * dx + r[3] * dy + r[6] * dz  # r_tip = R_ft^T (p_tip - p_ft)
             ry = r[1] * dx + r[4] * dy + r[7] * dz
             rz = r[2] * dx + r[5] * dy + r[8] * dz
