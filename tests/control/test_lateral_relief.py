@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
+from tests.model_dumps import differing_paths
 
 from vfal.control import VFALController, method_config
 from vfal.control.config import ControllerConfig
@@ -52,18 +53,8 @@ def _dump(name: str) -> dict[str, Any]:
     return method_config(name).model_dump()
 
 
-def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> set[str]:
-    out = set()
-    for k in a:
-        if isinstance(a[k], dict):
-            out |= _differences(a[k], b[k], f"{prefix}{k}.")
-        elif a[k] != b[k]:
-            out.add(prefix + k)
-    return out
-
-
 def test_vfal_plus_is_vfal_with_exactly_its_ingredients() -> None:
-    diff = _differences(_dump("vfal"), _dump("vfal_plus")) - {"method.name"}
+    diff = differing_paths(_dump("vfal"), _dump("vfal_plus")) - {"method.name"}
     assert diff == {
         "method.retreat_on_lost_in_contact",
         "method.lateral_relief",
@@ -89,8 +80,8 @@ def test_each_ablation_removes_one_ingredient_and_gives_it_vfals_value() -> None
     assert set(ablations) == {n for n in METHODS if n.startswith("vfal_plus_")}
     for name, field in ablations.items():
         ab = _dump(name)
-        assert _differences(plus, ab) - {"method.name"} == {field}, name
-        assert _differences(vfal, ab) - {"method.name"} == _differences(vfal, plus) - {
+        assert differing_paths(plus, ab) - {"method.name"} == {field}, name
+        assert differing_paths(vfal, ab) - {"method.name"} == differing_paths(vfal, plus) - {
             "method.name",
             field,
         }, name

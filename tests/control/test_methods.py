@@ -7,6 +7,7 @@ import re
 import numpy as np
 import pytest
 from pydantic import ValidationError
+from tests.model_dumps import differing_paths
 
 from vfal.control import (
     METHODS,
@@ -269,18 +270,6 @@ def test_each_fair_ablation_is_its_method_with_one_change(
 # -- variants: NAME[field=value,...] ----------------------------------------------------------
 
 
-def _differences(a: dict[str, object], b: dict[str, object], path: str = "") -> set[str]:
-    """Dotted paths where two model dumps differ."""
-    out: set[str] = set()
-    for k in a.keys() | b.keys():
-        x, y = a.get(k), b.get(k)
-        if isinstance(x, dict) and isinstance(y, dict):
-            out |= _differences(x, y, f"{path}{k}.")
-        elif x != y:
-            out.add(f"{path}{k}")
-    return out
-
-
 def test_a_variant_parses_to_nested_typed_updates() -> None:
     assert parse_method("vfal") == ("vfal", {})
     name = (
@@ -305,7 +294,7 @@ def test_a_variant_changes_exactly_its_fields_over_its_method() -> None:
         base = method_config(name).model_dump()
         variant = method_config(f"{name}[tracker.standoff_m=0.01,insertion.delta_n=2]")
         assert variant.tracker.standoff_m == 0.01 and variant.insertion.delta_n == 2.0
-        assert _differences(base, variant.model_dump()) == {
+        assert differing_paths(base, variant.model_dump()) == {
             "tracker.standoff_m",
             "insertion.delta_n",
         }

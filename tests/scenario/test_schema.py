@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from tests.model_dumps import differing_paths
 
 from vfal.scenario import ScenarioError, builtin_names, load_scenario, scenario_from_dict
 
@@ -165,24 +166,14 @@ def test_the_schemas_burst_rule_is_the_processs() -> None:
             assert ok == schema_ok, (f, burst)
 
 
-def _leaves(d: object, prefix: str = "") -> dict[str, object]:
-    if isinstance(d, dict):
-        out: dict[str, object] = {}
-        for k, v in d.items():
-            out.update(_leaves(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: d}
-
-
 def test_the_clean_vision_example_is_2d_human_agile_with_only_its_vision_changed() -> None:
     # The bound docs/control.md draws from it holds only if the hand, base, nut and arm are
     # the built-in's: every field but the name, the description, the camera's rate and the
     # vision's noise and dropouts must equal 2d_human_agile's.
     path = Path(__file__).parents[2] / "examples" / "scenarios" / "2d_human_agile_clean_vision.yaml"
-    clean = _leaves(load_scenario(path).model_dump(mode="json"))
-    agile = _leaves(load_scenario("2d_human_agile").model_dump(mode="json"))
-    changed = {k for k in clean.keys() | agile.keys() if clean.get(k) != agile.get(k)}
-    assert changed == {
+    clean = load_scenario(path).model_dump(mode="json")
+    agile = load_scenario("2d_human_agile").model_dump(mode="json")
+    assert differing_paths(clean, agile) == {
         "name",
         "description",
         "camera.rate_hz",
@@ -190,5 +181,5 @@ def test_the_clean_vision_example_is_2d_human_agile_with_only_its_vision_changed
         "vision.rotation_noise_deg",
         "vision.dropout_probability",
     }
-    assert clean["vision.latency_s"] == agile["vision.latency_s"] == 0.08
-    assert clean["camera.rate_hz"] == 120.0 and clean["vision.position_noise_mm"] == 0.0
+    assert clean["vision"]["latency_s"] == agile["vision"]["latency_s"] == 0.08
+    assert clean["camera"]["rate_hz"] == 120.0 and clean["vision"]["position_noise_mm"] == 0.0
